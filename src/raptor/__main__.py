@@ -1,0 +1,5 @@
+import sys
+
+from raptor.cli import main
+
+sys.exit(main())

@@ -1,0 +1,79 @@
+"""The ``raptor`` command line.
+
+Each subcommand lives in its own module in this package and exposes two functions::
+
+    def add_parser(subparsers: argparse._SubParsersAction) -> None   # registers the subcommand
+                                                                    # and calls set_defaults(run=run)
+    def run(args: argparse.Namespace) -> int                        # converts args to typed config,
+                                                                    # calls the library, prints
+
+The CLI never passes the namespace into the library. :class:`raptor.errors.RaptorError` raised by
+the library is printed as ``raptor: error: <message>`` with exit code 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from raptor import __version__
+from raptor.errors import RaptorError
+
+#: Subcommand modules, in the order ``raptor --help`` lists them.
+SUBCOMMANDS: tuple[str, ...] = (
+    "simulate",
+    "measure",
+    "detect",
+    "track",
+    "evaluate",
+    "train_detector",
+    "classes",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="raptor",
+        description="Monocular 6DoF object pose tracking from angled boxes (MSL-RAPTOR design).",
+    )
+    parser.add_argument("--version", action="version", version=f"raptor {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in SUBCOMMANDS:
+        try:
+            module = importlib.import_module(f"raptor.cli.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"raptor.cli.{name}":
+                continue  # subcommand not available in this build
+            raise
+        module.add_parser(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    import logging
+
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose >= 2 else logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        rc: int = args.run(args)
+    except RaptorError as exc:
+        print(f"raptor: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("raptor: interrupted", file=sys.stderr)
+        return 130
+    return rc
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
