@@ -1,0 +1,644 @@
+"""The back-end runner: one on-manifold UKF per object, driven by angled boxes (no images).
+
+:func:`track_boxes` runs :class:`BoxBackend` over every frame of a sequence. The per-frame logic is
+in :meth:`BoxBackend.step`, so the image loop (front-end) can feed the same back-end frame by frame.
+
+Object life cycle (per ``object_id``)
+    * **Start.** With init.csv (``BackendConfig.use_init`` True, or None and the sequence has one),
+      an object that has an init row starts at that row's frame from the given pose
+      (:meth:`PoseUKF.from_pose`), and a box in that same frame then updates it. Boxes of that
+      object before its init frame are ignored (the evaluation protocol starts there). An object
+      without an init row starts at its first box, from that box alone (:meth:`PoseUKF.from_box`);
+      that box is not applied a second time.
+    * **Every frame** after its start the filter is predicted to the frame's timestamp (dt from
+      frames.csv, so variable frame rates are handled) and, if the frame has a box of the object,
+      the box is gated and, if accepted, applied. Status ``tracking`` = an accepted box this frame;
+      ``predicted`` = no box, or a box the gate rejected (the gate outcome is still recorded).
+    * **Lost.** When no box has been accepted for more than ``lost_after_s`` seconds, the estimate
+      is dropped: rows get status ``lost`` and an empty pose, and the object keeps one row per
+      frame. The next box of a lost object re-initialises it from that box (re-acquisition,
+      outcome ``reinitialised``). A box that arrives after the deadline is therefore never gated
+      against the stale prediction: a filter that has coasted for seconds restarts from the
+      evidence in front of it.
+    * **Divergence.** When the gate rejects ``max_consecutive_rejections`` boxes in a row (or
+      reports ``filter_diverged``), the filter is re-initialised from the current box (the row is
+      ``tracking``; the gate log keeps the gate's status for that box).
+
+Outputs: a :class:`TrackingResult` with the poses as a :class:`raptor.io.PoseTable` (status and
+standard-deviation columns), the 12-D covariances aligned with those rows, a :class:`GateLog` of
+every box's outcome, step timing and a :class:`TrackingSummary`. ``on_frame`` receives each
+:class:`FrameRecord` as soon as the frame is done (e.g.
+:meth:`raptor.pipeline.PoseWriter.write_frame` for an incremental poses.csv).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Sequence as SequenceABC
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from raptor.camera import Camera
+from raptor.errors import InputError
+from raptor.filter import (
+    DynamicsModel,
+    GateStatus,
+    PoseUKF,
+    UKFConfig,
+    available_dynamics,
+    get_dynamics,
+)
+from raptor.io import BoxTable, FrameTable, PoseTable, Sequence
+from raptor.objects import ObjectClass
+
+#: Status values of poses.csv rows.
+STATUS_TRACKING = "tracking"
+STATUS_PREDICTED = "predicted"
+STATUS_LOST = "lost"
+
+#: Gate-log outcomes that are not filter gate statuses.
+OUTCOME_INITIALISED = "initialised"  # the object's first box started its filter
+OUTCOME_REINITIALISED = "reinitialised"  # a box re-acquired a lost object
+OUTCOME_IGNORED = "ignored"  # a box before the object's init.csv frame
+
+
+@dataclass(frozen=True)
+class BackendConfig:
+    """Settings of the boxes-only back-end.
+
+    Attributes:
+        ukf: the filter's settings (sigma points, gate probability, edge test).
+        lost_after_s: an object with no accepted box for longer than this (seconds) is reported
+            ``lost`` and its next box re-initialises it. ``inf`` never drops an object.
+        use_init: start objects from init.csv rows: True (required; error if the sequence has no
+            init.csv), False (ignore init.csv, start every object from its first box), None
+            (auto: use init.csv when the sequence has one).
+        reacquire: re-initialise a lost object from its next box (otherwise it stays lost).
+        max_consecutive_rejections: when the gate rejects this many boxes of an object in a row,
+            the filter (not the boxes) is taken to be wrong and is re-initialised from the last
+            of them (a run of genuine outliers that long is very unlikely: at a 2 % outlier rate
+            five in a row has probability 3e-9). 0 disables the rule.
+        dynamics: a dynamics-registry name used for every object instead of its class's own
+            ``dynamics`` (None: the class's).
+        record_covariance: keep the (12, 12) covariance of every row in the result (for NEES).
+    """
+
+    ukf: UKFConfig = field(default_factory=UKFConfig)
+    lost_after_s: float = 1.0
+    use_init: bool | None = None
+    reacquire: bool = True
+    max_consecutive_rejections: int = 5
+    dynamics: str | None = None
+    record_covariance: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.lost_after_s > 0:
+            raise InputError(f"lost_after_s must be positive, not {self.lost_after_s}")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One angled box of one object in one frame.
+
+    Attributes:
+        object_id: the object's id.
+        class_name: its class (a key of the sequence's classes).
+        box: (5,) ``[cx, cy, w, h, angle]`` in pixels / radians, any equivalent representation.
+        score: the front-end's confidence in [0, 1].
+    """
+
+    object_id: int
+    class_name: str
+    box: np.ndarray
+    score: float = 1.0
+
+
+@dataclass(frozen=True)
+class ObjectEstimate:
+    """The back-end's output for one object in one frame (one poses.csv row).
+
+    Attributes:
+        frame, timestamp, object_id, class_name: the row's keys.
+        status: ``tracking`` (a box updated or started the filter this frame) | ``predicted`` |
+            ``lost``.
+        position: (3,) ``p_cam_obj`` in metres (NaN when lost).
+        quat_xyzw: (4,) ``q_cam_obj`` (NaN when lost).
+        position_std: (3,) per-axis standard deviation of the position, camera frame (NaN if lost).
+        rotation_std: (3,) per-axis standard deviation of the rotation-vector error, radians.
+        covariance: (12, 12) error-state covariance ``[dp, dv, dtheta, dw]`` or None when lost or
+            not recorded.
+        outcome: what happened to this frame's box of the object (a :class:`GateStatus` value,
+            ``initialised``, ``reinitialised``, ``ignored``), None when there was no box.
+        d2: the box's squared Mahalanobis distance when it was gated, else NaN.
+    """
+
+    frame: int
+    timestamp: float
+    object_id: int
+    class_name: str
+    status: str
+    position: np.ndarray
+    quat_xyzw: np.ndarray
+    position_std: np.ndarray
+    rotation_std: np.ndarray
+    covariance: np.ndarray | None
+    outcome: str | None
+    d2: float
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """All object estimates of one frame, in increasing object_id order.
+
+    Attributes:
+        frame, timestamp: the frame.
+        estimates: one :class:`ObjectEstimate` per started object.
+        step_time_s: wall time of the whole frame's back-end work.
+    """
+
+    frame: int
+    timestamp: float
+    estimates: tuple[ObjectEstimate, ...]
+    step_time_s: float
+
+
+@dataclass(frozen=True)
+class GateLog:
+    """The outcome of every box the back-end received (one entry per box).
+
+    Attributes:
+        frame: (k,) int64.
+        object_id: (k,) int64.
+        outcome: (k,) str: a :class:`GateStatus` value, ``initialised``, ``reinitialised`` or
+            ``ignored``.
+        d2: (k,) squared Mahalanobis distance of gated boxes (NaN otherwise).
+        updated: (k,) bool: the box updated a running filter (``accepted``, and ``near_edge``
+            when ``UKFConfig.update_near_edge``); False for boxes that started a filter.
+    """
+
+    frame: np.ndarray
+    object_id: np.ndarray
+    outcome: np.ndarray
+    d2: np.ndarray
+    updated: np.ndarray
+
+    def counts(self) -> dict[str, int]:
+        """Outcome -> number of boxes, sorted by outcome."""
+        names, counts = np.unique(self.outcome.astype(str), return_counts=True)
+        return {str(n): int(c) for n, c in zip(names, counts, strict=True)}
+
+    def per_frame(self, frames: np.ndarray) -> dict[str, np.ndarray]:
+        """Outcome -> (len(frames),) int64 count of that outcome in each of ``frames``."""
+        frames = np.asarray(frames, dtype=np.int64)
+        pos = np.searchsorted(frames, self.frame) if len(frames) else np.zeros(0, np.int64)
+        out: dict[str, np.ndarray] = {}
+        for name in self.counts():
+            sel = self.outcome == name
+            out[name] = np.bincount(pos[sel], minlength=len(frames)).astype(np.int64)
+        return out
+
+
+@dataclass(frozen=True)
+class TrackingTiming:
+    """Wall-clock timing of the back-end.
+
+    Attributes:
+        steps: number of single-object filter steps (predict + gated update) timed.
+        step_mean_s, step_median_s: time of one object's predict + update (NaN without steps).
+        frame_mean_s, frame_median_s: time of one whole frame (all objects).
+    """
+
+    steps: int
+    step_mean_s: float
+    step_median_s: float
+    frame_mean_s: float
+    frame_median_s: float
+
+
+@dataclass(frozen=True)
+class TrackingSummary:
+    """Counts over a whole run.
+
+    Attributes:
+        frames: frames processed.
+        objects: distinct objects started.
+        rows_tracking, rows_predicted, rows_lost: poses rows by status.
+        boxes: boxes received; accepted: boxes that updated a running filter (gate status
+            ``accepted``, or ``near_edge`` with ``UKFConfig.update_near_edge``); rejected: gated
+            boxes that did not update it; initialised / reinitialised: boxes that started /
+            re-started a filter; ignored: boxes before the object's init frame or of a lost
+            object when ``reacquire`` is off.
+    """
+
+    frames: int
+    objects: int
+    rows_tracking: int
+    rows_predicted: int
+    rows_lost: int
+    boxes: int
+    accepted: int
+    rejected: int
+    initialised: int
+    reinitialised: int
+    ignored: int
+
+
+@dataclass(frozen=True)
+class TrackingResult:
+    """Everything :func:`track_boxes` produced.
+
+    Attributes:
+        poses: one row per frame per started object, sorted by (frame, object_id), with status and
+            per-axis standard deviations; lost rows have NaN poses.
+        covariance: (m, 12, 12) error-state covariance aligned with ``poses`` rows (NaN where lost
+            or when ``record_covariance`` is off).
+        gate: the outcome of every box.
+        timing: step timing.
+        summary: counts.
+    """
+
+    poses: PoseTable
+    covariance: np.ndarray
+    gate: GateLog
+    timing: TrackingTiming
+    summary: TrackingSummary
+
+    def summary_text(self) -> str:
+        """A few human-readable lines describing the run."""
+        s, t = self.summary, self.timing
+        lines = [
+            f"frames: {s.frames}   objects: {s.objects}",
+            f"rows: {s.rows_tracking} tracking, {s.rows_predicted} predicted, {s.rows_lost} lost",
+            f"boxes: {s.boxes} = {s.accepted} accepted + {s.rejected} rejected + "
+            f"{s.initialised} initialised + {s.reinitialised} re-initialised + {s.ignored} ignored",
+        ]
+        counts = self.gate.counts()
+        if counts:
+            lines.append("box outcomes: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+        if t.steps:
+            lines.append(
+                f"step time (one object, predict+update): median {t.step_median_s * 1e6:.0f} us, "
+                f"mean {t.step_mean_s * 1e6:.0f} us; frame mean {t.frame_mean_s * 1e3:.2f} ms"
+            )
+        return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Track:
+    """Mutable per-object state of the runner (internal)."""
+
+    object_id: int
+    obj: ObjectClass
+    ukf: PoseUKF | None
+    t_filter: float  # timestamp the filter is at
+    t_accepted: float  # timestamp of the last accepted box (or of the start)
+    rejections: int = 0  # consecutive gated boxes that did not update the filter
+
+
+def _nan(n: int) -> np.ndarray:
+    return np.full(n, np.nan)
+
+
+class BoxBackend:
+    """Multi-object back-end: one :class:`PoseUKF` per object id, stepped frame by frame.
+
+    Args:
+        camera: the calibrated camera.
+        classes: class name -> :class:`ObjectClass` (the sequence's objects.yaml).
+        config: back-end settings.
+        init: init.csv rows to start objects from (None: every object starts at its first box).
+    """
+
+    def __init__(
+        self,
+        camera: Camera,
+        classes: Mapping[str, ObjectClass],
+        config: BackendConfig = BackendConfig(),
+        init: PoseTable | None = None,
+    ) -> None:
+        self.camera = camera
+        self.classes = dict(classes)
+        self.config = config
+        if config.dynamics is not None and config.dynamics not in available_dynamics():
+            raise InputError(
+                f"unknown dynamics {config.dynamics!r}; "
+                f"available: {', '.join(available_dynamics())}"
+            )
+        self._tracks: dict[int, _Track] = {}
+        self._init_rows: dict[int, int] = {}  # object_id -> row index in init
+        self._init = init
+        if init is not None:
+            for i, oid in enumerate(np.asarray(init.object_id, dtype=np.int64).tolist()):
+                self._init_rows.setdefault(int(oid), i)
+        self._last_frame: int | None = None
+        # logs
+        self._est: list[ObjectEstimate] = []
+        self._gate_frame: list[int] = []
+        self._gate_oid: list[int] = []
+        self._gate_outcome: list[str] = []
+        self._gate_d2: list[float] = []
+        self._gate_updated: list[bool] = []
+        self._step_times: list[float] = []
+        self._frame_times: list[float] = []
+        self._frames = 0
+
+    # ---------------------------------------------------------------- filter construction
+    def _class(self, name: str) -> ObjectClass:
+        try:
+            return self.classes[name]
+        except KeyError:
+            raise InputError(
+                f"unknown class {name!r} (objects.yaml has {sorted(self.classes)})"
+            ) from None
+
+    def _dynamics_model(self) -> DynamicsModel | None:
+        return None if self.config.dynamics is None else get_dynamics(self.config.dynamics)
+
+    def _from_box(self, obj: ObjectClass, box: np.ndarray) -> PoseUKF:
+        return PoseUKF.from_box(
+            obj, self.camera, box, config=self.config.ukf, dynamics=self._dynamics_model()
+        )
+
+    def _from_pose(self, obj: ObjectClass, p: np.ndarray, q: np.ndarray) -> PoseUKF:
+        return PoseUKF.from_pose(
+            obj, self.camera, p, q, config=self.config.ukf, dynamics=self._dynamics_model()
+        )
+
+    # ---------------------------------------------------------------- stepping
+    def _log_gate(
+        self, frame: int, oid: int, outcome: str, d2: float, updated: bool = False
+    ) -> None:
+        self._gate_updated.append(updated)
+        self._gate_frame.append(frame)
+        self._gate_oid.append(oid)
+        self._gate_outcome.append(outcome)
+        self._gate_d2.append(d2)
+
+    def _start_from_init(self, frame: int, timestamp: float) -> None:
+        """Start the objects whose init.csv frame is ``frame`` (or earlier, if skipped)."""
+        if self._init is None:
+            return
+        for oid, i in self._init_rows.items():
+            if oid in self._tracks or int(self._init.frame[i]) > frame:
+                continue
+            obj = self._class(str(self._init.class_name[i]))
+            ukf = self._from_pose(
+                obj, np.asarray(self._init.position[i], float), np.asarray(self._init.quat_xyzw[i])
+            )
+            self._tracks[oid] = _Track(oid, obj, ukf, timestamp, timestamp)
+
+    def step(
+        self, frame: int, timestamp: float, measurements: Iterable[Measurement] = ()
+    ) -> FrameRecord:
+        """Process one frame: start objects, predict every filter to ``timestamp``, apply boxes.
+
+        Frames must come in increasing order. ``measurements`` holds at most one box per object.
+        """
+        if self._last_frame is not None and frame <= self._last_frame:
+            raise ValueError(f"frames must increase: {frame} after {self._last_frame}")
+        self._last_frame = frame
+        t_frame = time.perf_counter()
+        self._start_from_init(frame, timestamp)
+        by_oid: dict[int, Measurement] = {}
+        for m in measurements:
+            if m.object_id in by_oid:
+                raise InputError(f"two boxes for object {m.object_id} in frame {frame}")
+            by_oid[m.object_id] = m
+        lost_after = self.config.lost_after_s
+        box_started: set[int] = set()
+        for oid in sorted(set(by_oid) - set(self._tracks)):
+            m = by_oid.pop(oid)
+            if oid in self._init_rows:  # before its init frame
+                self._log_gate(frame, oid, OUTCOME_IGNORED, np.nan)
+                continue
+            obj = self._class(m.class_name)
+            t0 = time.perf_counter()
+            ukf = self._from_box(obj, np.asarray(m.box, float))
+            self._step_times.append(time.perf_counter() - t0)
+            self._tracks[oid] = _Track(oid, obj, ukf, timestamp, timestamp)
+            self._log_gate(frame, oid, OUTCOME_INITIALISED, np.nan)
+            box_started.add(oid)
+        estimates: list[ObjectEstimate] = []
+        for oid in sorted(self._tracks):
+            tr = self._tracks[oid]
+            meas = by_oid.get(oid)
+            outcome: str | None = None
+            d2 = np.nan
+            updated = False
+            status = STATUS_PREDICTED
+            t0 = time.perf_counter()
+            if tr.ukf is not None and timestamp - tr.t_accepted > lost_after:
+                tr.ukf = None  # coasted too long: drop the estimate
+            if oid in box_started:
+                status = STATUS_TRACKING  # its filter was started from this frame's box
+                outcome = OUTCOME_INITIALISED  # (logged above)
+            elif tr.ukf is None:
+                if meas is not None and self.config.reacquire:
+                    tr.ukf = self._from_box(tr.obj, np.asarray(meas.box, float))
+                    tr.t_filter = tr.t_accepted = timestamp
+                    outcome, status = OUTCOME_REINITIALISED, STATUS_TRACKING
+                    self._step_times.append(time.perf_counter() - t0)
+                else:
+                    status = STATUS_LOST
+                    if meas is not None:
+                        outcome = OUTCOME_IGNORED
+            else:
+                dt = timestamp - tr.t_filter
+                if dt > 0:
+                    tr.ukf.predict(dt)
+                    tr.t_filter = timestamp
+                if meas is not None:
+                    res = tr.ukf.update(np.asarray(meas.box, float))
+                    outcome = res.status.value
+                    d2 = float(res.d2)
+                    tr.rejections = 0 if res.updated else tr.rejections + 1
+                    n_max = self.config.max_consecutive_rejections
+                    if res.updated:
+                        updated = True
+                        status = STATUS_TRACKING
+                        tr.t_accepted = timestamp
+                    elif self.config.reacquire and (
+                        res.status == GateStatus.FILTER_DIVERGED
+                        or (n_max > 0 and tr.rejections >= n_max)
+                    ):
+                        tr.rejections = 0
+                        tr.ukf = self._from_box(tr.obj, np.asarray(meas.box, float))
+                        tr.t_filter = tr.t_accepted = timestamp
+                        status = STATUS_TRACKING
+                if tr.ukf is not None and not np.all(np.isfinite(tr.ukf.position)):
+                    tr.ukf = None  # numerically broken: report lost, re-acquire from a box
+                    status = STATUS_LOST
+                self._step_times.append(time.perf_counter() - t0)
+            if outcome is not None and oid not in box_started:
+                self._log_gate(frame, oid, outcome, d2, updated)
+            estimates.append(self._estimate(frame, timestamp, tr, status, outcome, d2))
+        self._frames += 1
+        record = FrameRecord(frame, timestamp, tuple(estimates), time.perf_counter() - t_frame)
+        self._frame_times.append(record.step_time_s)
+        self._est.extend(estimates)
+        return record
+
+    def _estimate(
+        self, frame: int, timestamp: float, tr: _Track, status: str, outcome: str | None, d2: float
+    ) -> ObjectEstimate:
+        if tr.ukf is None:
+            return ObjectEstimate(
+                frame, timestamp, tr.object_id, tr.obj.name, STATUS_LOST, _nan(3), _nan(4),
+                _nan(3), _nan(3), None, outcome, d2,
+            )
+        std = tr.ukf.std
+        pos_std, rot_std = std.position, std.rotation
+        cov = np.array(tr.ukf.covariance, dtype=float) if self.config.record_covariance else None
+        return ObjectEstimate(
+            frame, timestamp, tr.object_id, tr.obj.name, status,
+            np.array(tr.ukf.position, dtype=float), np.array(tr.ukf.quaternion, dtype=float),
+            np.asarray(pos_std, dtype=float).copy(), np.asarray(rot_std, dtype=float).copy(),
+            cov, outcome, d2,
+        )
+
+    # ---------------------------------------------------------------- results
+    def result(self) -> TrackingResult:
+        """The run so far as a :class:`TrackingResult`."""
+        est = self._est
+        m = len(est)
+        poses = PoseTable(
+            frame=np.array([e.frame for e in est], dtype=np.int64),
+            timestamp=np.array([e.timestamp for e in est], dtype=np.float64),
+            object_id=np.array([e.object_id for e in est], dtype=np.int64),
+            class_name=np.array([e.class_name for e in est], dtype=str),
+            position=np.array([e.position for e in est], dtype=np.float64).reshape(m, 3),
+            quat_xyzw=np.array([e.quat_xyzw for e in est], dtype=np.float64).reshape(m, 4),
+            status=np.array([e.status for e in est], dtype=str),
+            position_std=np.array([e.position_std for e in est], dtype=np.float64).reshape(m, 3),
+            rotation_std=np.array([e.rotation_std for e in est], dtype=np.float64).reshape(m, 3),
+        )
+        cov = np.full((m, 12, 12), np.nan)
+        for i, e in enumerate(est):
+            if e.covariance is not None:
+                cov[i] = e.covariance
+        gate = GateLog(
+            frame=np.array(self._gate_frame, dtype=np.int64),
+            object_id=np.array(self._gate_oid, dtype=np.int64),
+            outcome=np.array(self._gate_outcome, dtype=str),
+            d2=np.array(self._gate_d2, dtype=np.float64),
+            updated=np.array(self._gate_updated, dtype=bool),
+        )
+        st = np.array(self._step_times) if self._step_times else np.full(1, np.nan)
+        ft = np.array(self._frame_times) if self._frame_times else np.full(1, np.nan)
+        timing = TrackingTiming(
+            steps=len(self._step_times),
+            step_mean_s=float(np.mean(st)),
+            step_median_s=float(np.median(st)),
+            frame_mean_s=float(np.mean(ft)),
+            frame_median_s=float(np.median(ft)),
+        )
+        counts = gate.counts()
+        special = (OUTCOME_INITIALISED, OUTCOME_REINITIALISED, OUTCOME_IGNORED)
+        gated = ~np.isin(gate.outcome, np.array(special))
+        status = poses.status if poses.status is not None else np.zeros(0, str)
+        summary = TrackingSummary(
+            frames=self._frames,
+            objects=len(self._tracks),
+            rows_tracking=int(np.sum(status == STATUS_TRACKING)),
+            rows_predicted=int(np.sum(status == STATUS_PREDICTED)),
+            rows_lost=int(np.sum(status == STATUS_LOST)),
+            boxes=len(self._gate_outcome),
+            accepted=int(np.sum(gate.updated)),
+            rejected=int(np.sum(gated & ~gate.updated)),
+            initialised=counts.get(OUTCOME_INITIALISED, 0),
+            reinitialised=counts.get(OUTCOME_REINITIALISED, 0),
+            ignored=counts.get(OUTCOME_IGNORED, 0),
+        )
+        return TrackingResult(poses, cov, gate, timing, summary)
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def group_boxes(boxes: BoxTable | None) -> dict[int, list[Measurement]]:
+    """Frame -> the frame's measurements (in file order)."""
+    out: dict[int, list[Measurement]] = {}
+    if boxes is None:
+        return out
+    frames = np.asarray(boxes.frame, dtype=np.int64)
+    for i in range(len(frames)):
+        out.setdefault(int(frames[i]), []).append(
+            Measurement(
+                object_id=int(boxes.object_id[i]),
+                class_name=str(boxes.class_name[i]),
+                box=np.asarray(boxes.box[i], dtype=float),
+                score=float(boxes.score[i]),
+            )
+        )
+    return out
+
+
+def _resolve_init(sequence: Sequence, config: BackendConfig) -> PoseTable | None:
+    if config.use_init is False:
+        return None
+    if config.use_init and sequence.init is None:
+        raise InputError("init.csv is required (use_init=True) but missing", sequence.root)
+    return sequence.init
+
+
+def make_backend(sequence: Sequence, config: BackendConfig = BackendConfig()) -> BoxBackend:
+    """A :class:`BoxBackend` for ``sequence`` (its camera, classes and, per config, init.csv)."""
+    return BoxBackend(sequence.camera, sequence.classes, config, _resolve_init(sequence, config))
+
+
+def iter_frames(
+    backend: BoxBackend, frames: FrameTable, boxes: BoxTable | None, *, path: object = None
+) -> Iterator[FrameRecord]:
+    """Step ``backend`` through every frame of ``frames`` with ``boxes``, yielding each record.
+
+    Raises:
+        InputError: a box refers to a frame that frames.csv does not have.
+    """
+    by_frame = group_boxes(boxes)
+    frame_ids = np.asarray(frames.frame, dtype=np.int64)
+    unknown = sorted(set(by_frame) - set(frame_ids.tolist()))
+    if unknown:
+        raise InputError(
+            f"boxes refer to frame {unknown[0]}, which frames.csv does not list",
+            path if isinstance(path, str) else None,
+        )
+    empty: SequenceABC[Measurement] = ()
+    for f, t in zip(frame_ids.tolist(), np.asarray(frames.timestamp, float).tolist(), strict=True):
+        yield backend.step(int(f), float(t), by_frame.get(int(f), empty))
+
+
+def track_boxes(
+    sequence: Sequence,
+    boxes: BoxTable | None = None,
+    config: BackendConfig = BackendConfig(),
+    on_frame: Callable[[FrameRecord], None] | None = None,
+) -> TrackingResult:
+    """Track every object of ``sequence`` from angled boxes (no images).
+
+    Args:
+        sequence: a loaded sequence (camera, classes, frames; init.csv used per ``config``).
+        boxes: the measurements; None means ``sequence.boxes`` (boxes.csv).
+        config: back-end settings.
+        on_frame: called with each frame's :class:`FrameRecord` as soon as it is done.
+
+    Returns:
+        The :class:`TrackingResult` (see the module docstring for the object life cycle).
+
+    Raises:
+        InputError: no boxes, an unknown class, a box for a frame not in frames.csv, or
+            ``use_init=True`` without init.csv.
+    """
+    if boxes is None:
+        boxes = sequence.boxes
+    if boxes is None:
+        raise InputError("the sequence has no boxes.csv and no boxes were given", sequence.root)
+    backend = make_backend(sequence, config)
+    for record in iter_frames(backend, sequence.frames, boxes, path=str(sequence.root)):
+        if on_frame is not None:
+            on_frame(record)
+    return backend.result()

@@ -1,0 +1,281 @@
+"""Runner-level tests of the boxes-only back-end (raptor.pipeline) and `raptor track`."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from raptor.cli import main as cli_main
+from raptor.eval import EvalConfig, evaluate
+from raptor.geometry import min_area_rect, transform_points
+from raptor.io import Sequence, load_sequence, read_poses, read_tum
+from raptor.pipeline import (
+    OUTCOME_INITIALISED,
+    OUTCOME_REINITIALISED,
+    POSE_COLUMNS,
+    STD_COLUMNS,
+    BackendConfig,
+    PoseWriter,
+    iter_frames,
+    make_backend,
+    track_boxes,
+)
+from raptor.sim import BoxNoise, SimConfig, write_simulated_sequence
+
+
+def _sim(tmp: Path, name: str, **kw: object) -> Sequence:
+    out = tmp / name
+    write_simulated_sequence(SimConfig(**kw), out)  # type: ignore[arg-type]
+    return load_sequence(out)
+
+
+@pytest.fixture(scope="module")
+def tabletop2(tmp_path_factory: pytest.TempPathFactory) -> Sequence:
+    """Two static objects (mug, can), camera orbiting, 150 frames, default noise."""
+    return _sim(
+        tmp_path_factory.mktemp("tt2"), "seq", scenario="tabletop", seed=11, frames=150,
+        n_objects=2, class_name="can",
+    )
+
+
+@pytest.fixture(scope="module")
+def tabletop1(tmp_path_factory: pytest.TempPathFactory) -> Sequence:
+    return _sim(
+        tmp_path_factory.mktemp("tt1"), "seq", scenario="tabletop", seed=12, frames=240,
+        class_name="camera",
+    )
+
+
+def _errors(seq: Sequence, poses: object, frames: np.ndarray | None = None) -> tuple[float, float]:
+    rep = evaluate(seq, poses, EvalConfig())  # type: ignore[arg-type]
+    e = rep.errors
+    sel = e.has_estimate if frames is None else e.has_estimate & np.isin(e.frame, frames)
+    return float(np.median(e.translation_m[sel])), float(np.median(e.rotation_deg[sel]))
+
+
+def test_two_objects_one_appearing_late(tabletop2: Sequence) -> None:
+    seq = tabletop2
+    assert seq.boxes is not None and seq.init is not None
+    late = 40
+    keep = ~((seq.boxes.object_id == 1) & (seq.boxes.frame < late))
+    boxes = seq.boxes.take(keep)
+    # object 0 starts from init.csv, object 1 (no init row) from its first box at frame >= 40
+    seq = dataclasses.replace(seq, init=seq.init.take(seq.init.object_id == 0))
+    res = track_boxes(seq, boxes, BackendConfig())
+    p = res.poses
+    first = {oid: int(p.frame[p.object_id == oid].min()) for oid in (0, 1)}
+    assert first[0] == 0
+    first_box_1 = int(boxes.frame[boxes.object_id == 1].min())
+    assert first[1] == first_box_1 >= late
+    # one row per frame for every started object, sorted by (frame, object_id)
+    assert int(np.sum(p.object_id == 0)) == len(seq.frames)
+    assert int(np.sum(p.object_id == 1)) == len(seq.frames) - first_box_1
+    order = np.lexsort((p.object_id, p.frame))
+    assert np.array_equal(order, np.arange(len(p.frame)))
+    assert res.summary.objects == 2
+    assert res.summary.initialised == 1  # object 1
+    g = res.gate
+    assert g.outcome[(g.object_id == 1)][0] == OUTCOME_INITIALISED
+    # both objects are tracked to a sensible accuracy (late one from a single box start)
+    for oid in (0, 1):
+        t_med, _ = _errors(seq, p.take(p.object_id == oid))
+        assert t_med < 0.10, (oid, t_med)
+    # the per-frame counts add up to the boxes received
+    per = g.per_frame(seq.frames.frame)
+    assert sum(int(v.sum()) for v in per.values()) == len(boxes.frame)
+
+
+def _gap(seq: Sequence, t0: float, t1: float) -> tuple[object, np.ndarray]:
+    assert seq.boxes is not None
+    ts = seq.frames.timestamp[seq.boxes.frame]
+    keep = ~((ts >= t0) & (ts < t1))
+    return seq.boxes.take(keep), seq.frames.frame[(seq.frames.timestamp >= t0)
+                                                  & (seq.frames.timestamp < t1)]
+
+
+def test_gap_of_two_seconds_goes_lost_and_recovers(tabletop1: Sequence) -> None:
+    seq = tabletop1
+    boxes, gap_frames = _gap(seq, 2.0, 4.0)
+    res = track_boxes(seq, boxes, BackendConfig(lost_after_s=1.0))  # type: ignore[arg-type]
+    p = res.poses
+    st = dict(zip(p.frame.tolist(), p.status.tolist(), strict=True))
+    ts = seq.frames.timestamp
+    in_gap = [int(f) for f in gap_frames]
+    # predicted for up to 1 s after the last box, then lost with empty poses
+    assert all(st[f] in ("predicted", "lost") for f in in_gap)
+    lost = [f for f in in_gap if st[f] == "lost"]
+    assert lost and all(ts[f] - 2.0 > 0.9 for f in lost)
+    assert np.all(np.isnan(p.position[p.status == "lost"]))
+    assert any(st[f] == "predicted" for f in in_gap)
+    # the first box after the gap re-initialises it, and it is tracked again
+    after = int(gap_frames.max()) + 1
+    g = res.gate
+    assert g.outcome[(g.frame == after) & (g.object_id == 0)][0] == OUTCOME_REINITIALISED
+    assert st[after] == "tracking"
+    later = seq.frames.frame[ts > 5.0]
+    t_med, _ = _errors(seq, p, later)
+    assert t_med < 0.10
+    assert res.summary.rows_lost == len(lost)
+
+
+def test_gap_within_lost_after_keeps_predicting(tabletop1: Sequence) -> None:
+    seq = tabletop1
+    boxes, gap_frames = _gap(seq, 2.0, 4.0)
+    res = track_boxes(seq, boxes, BackendConfig(lost_after_s=5.0))  # type: ignore[arg-type]
+    p = res.poses
+    assert res.summary.rows_lost == 0 and res.summary.reinitialised == 0
+    assert set(p.status[np.isin(p.frame, gap_frames)].tolist()) == {"predicted"}
+    # the position std grows while predicting through the gap
+    s = np.linalg.norm(p.position_std, axis=1)
+    i0, i1 = int(gap_frames.min()), int(gap_frames.max())
+    assert s[i1] > 2 * s[i0]
+    # the boxes after the gap are gated against the coasted prediction and accepted again
+    g = res.gate
+    after = g.frame > i1
+    assert np.mean(g.updated[after]) > 0.9
+    assert p.status[-1] == "tracking"
+    later = seq.frames.frame[seq.frames.timestamp > 5.0]
+    t_med, _ = _errors(seq, p, later)
+    assert t_med < 0.25  # coasting 2 s costs accuracy: the default lost_after_s=1 re-initialises
+
+
+def test_equivalent_representations_give_identical_poses(tabletop1: Sequence) -> None:
+    seq = tabletop1
+    assert seq.boxes is not None
+    rng = np.random.default_rng(5)
+    b = seq.boxes.box.copy()
+    k = rng.integers(0, 4, len(b))
+    swap = k % 2 == 1
+    alt = b.copy()
+    alt[swap, 2], alt[swap, 3] = b[swap, 3], b[swap, 2]
+    alt[:, 4] = b[:, 4] + k * (math.pi / 2) + rng.integers(-2, 3, len(b)) * 2 * math.pi
+    boxes2 = dataclasses.replace(seq.boxes, box=alt)
+    r1 = track_boxes(seq, seq.boxes, BackendConfig())
+    r2 = track_boxes(seq, boxes2, BackendConfig())
+    assert np.array_equal(r1.poses.status, r2.poses.status)
+    np.testing.assert_allclose(r1.poses.position, r2.poses.position, atol=1e-7, rtol=0)
+    np.testing.assert_allclose(r1.poses.quat_xyzw, r2.poses.quat_xyzw, atol=1e-7, rtol=0)
+    assert np.array_equal(r1.gate.outcome, r2.gate.outcome)
+
+
+def test_outlier_is_rejected_and_does_not_update(tmp_path: Path) -> None:
+    seq = _sim(tmp_path, "clean", scenario="tabletop", seed=3, frames=60, class_name="mug",
+               noise=BoxNoise.none())
+    assert seq.boxes is not None
+    bad_frame = 30
+    box = seq.boxes.box.copy()
+    i = int(np.flatnonzero(seq.boxes.frame == bad_frame)[0])
+    box[i, 0] += 60.0  # a 60 px jump of the centre
+    res = track_boxes(seq, dataclasses.replace(seq.boxes, box=box), BackendConfig())
+    # reference: the same sequence without that box (predict only at that frame)
+    ref = track_boxes(seq, seq.boxes.take(np.arange(len(box)) != i), BackendConfig())
+    g = res.gate
+    assert g.outcome[g.frame == bad_frame][0] == "rejected_outlier"
+    p = res.poses
+    assert p.status[p.frame == bad_frame][0] == "predicted"
+    assert res.summary.rejected >= 1
+    # a rejected box leaves the filter as if there had been no box at all
+    np.testing.assert_allclose(p.position, ref.poses.position, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(p.quat_xyzw, ref.poses.quat_xyzw, rtol=0, atol=1e-12)
+    assert np.array_equal(p.status, ref.poses.status)
+
+
+def test_pose_writer_is_readable_before_close(tabletop1: Sequence, tmp_path: Path) -> None:
+    backend = make_backend(tabletop1, BackendConfig())
+    path = tmp_path / "poses.csv"
+    writer = PoseWriter(path)
+    for k, record in enumerate(iter_frames(backend, tabletop1.frames, tabletop1.boxes)):
+        writer.write_frame(record)
+        if k == 20:
+            break
+    # not closed ("killed half-way"): every finished frame is in the file and readable
+    partial = read_poses(path, classes=tabletop1.classes)
+    assert len(partial.frame) == 21 and int(partial.frame[-1]) == 20
+    assert partial.position_std is not None
+    res = backend.result()
+    np.testing.assert_allclose(partial.position, res.poses.position, rtol=1e-9, atol=1e-12)
+    writer.close()
+
+
+def _write_csv_nan(seq_dir: Path, line_no: int) -> None:
+    path = seq_dir / "boxes.csv"
+    lines = path.read_text().splitlines()
+    cells = lines[line_no - 1].split(",")
+    cells[5] = "nan"  # cy
+    lines[line_no - 1] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_cli_nan_in_boxes_names_file_and_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    seq_dir = tmp_path / "seq"
+    write_simulated_sequence(SimConfig(scenario="tabletop", seed=4, frames=30), seq_dir)
+    _write_csv_nan(seq_dir, 7)
+    rc = cli_main(["track", str(seq_dir), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "boxes.csv" in err and "line 7" in err
+    assert "Traceback" not in err
+    # the same through --boxes FILE
+    other = tmp_path / "mine.csv"
+    other.write_text((seq_dir / "boxes.csv").read_text())
+    write_simulated_sequence(SimConfig(scenario="tabletop", seed=4, frames=30), tmp_path / "s2")
+    rc = cli_main(["track", str(tmp_path / "s2"), "--out", str(tmp_path / "o2"),
+                   "--boxes", str(other)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "mine.csv" in err and "line 7" in err
+
+
+def test_cli_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    seq_dir = tmp_path / "seq"
+    write_simulated_sequence(SimConfig(scenario="drone", seed=5, frames=200), seq_dir)
+    out = tmp_path / "out"
+    rc = cli_main(["track", str(seq_dir), "--out", str(out), "--symmetric", "quadrotor=z"])
+    text = capsys.readouterr().out
+    assert rc == 0
+    assert "frames: 200" in text and "accepted" in text and "step time" in text
+    assert "overall" in text  # the evaluation table (gt.csv present)
+    header = (out / "poses.csv").read_text().splitlines()[0].split(",")
+    assert tuple(header) == POSE_COLUMNS + STD_COLUMNS
+    assert header[:12] == [
+        "frame", "timestamp", "object_id", "class", "tx", "ty", "tz", "qx", "qy", "qz", "qw",
+        "status",
+    ]
+    seq = load_sequence(seq_dir)
+    poses = read_poses(out / "poses.csv", classes=seq.classes)
+    assert poses.status is not None
+    assert set(poses.status.tolist()) <= {"tracking", "predicted", "lost"}
+    assert len(poses.frame) == len(seq.frames) - int(seq.boxes.frame.min())  # type: ignore[union-attr]
+    tum = read_tum(out / "tum" / "0.txt")
+    assert len(tum) == int(poses.has_pose.sum())
+    np.testing.assert_allclose(tum.position, poses.position[poses.has_pose], rtol=1e-8)
+    assert (out / "metrics.json").exists()
+    # --no-init on a tabletop sequence starts from the first box instead of init.csv
+    tt = tmp_path / "tt"
+    write_simulated_sequence(SimConfig(scenario="tabletop", seed=6, frames=40), tt)
+    assert cli_main(["track", str(tt), "--out", str(tmp_path / "o3"), "--no-init",
+                     "--gate-prob", "0.99", "--no-eval"]) == 0
+    assert "initialised" in capsys.readouterr().out
+
+
+def test_noise_free_sequence_is_tracked_accurately(tmp_path: Path) -> None:
+    seq = _sim(tmp_path, "exact", scenario="tabletop", seed=9, frames=150, class_name="laptop",
+               noise=BoxNoise.none(), init_noise_m=0.0)
+    res = track_boxes(seq, config=BackendConfig())
+    # every box is consistent with the model: all used, all rows tracking
+    assert res.summary.rejected == 0
+    assert res.summary.accepted == len(seq.frames)
+    assert res.summary.rows_tracking == len(seq.frames)
+    t_med, r_med = _errors(seq, res.poses)
+    assert t_med < 0.03 and r_med < 12.0
+    # the model's own boxes at the estimate match the input closely
+    obj = seq.classes["laptop"]
+    pts = transform_points(res.poses.position, res.poses.quat_xyzw, obj.points)
+    pred = min_area_rect(seq.camera.project(pts))
+    assert seq.boxes is not None
+    assert np.median(np.abs(pred[:, :2] - seq.boxes.box[:, :2])) < 2.0
