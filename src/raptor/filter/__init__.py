@@ -1,0 +1,80 @@
+"""On-manifold UKF pose tracker from angled boxes (MSL-RAPTOR back-end).
+
+Public API:
+
+* :class:`UKFConfig`, :class:`PoseUKF` (one object), :class:`FilterBank` (object id -> filter);
+* :class:`GateStatus`, :class:`GateResult`, :class:`MeasurementPrediction`, :class:`PoseStd`;
+* dynamics registry: :func:`register_dynamics`, :func:`get_dynamics`, :class:`DynamicsModel`;
+* initialisation: :func:`init_pose_from_box`, :func:`init_from_box`, :func:`init_from_pose`.
+
+Design notes: docs/FILTER.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from raptor.camera import Camera
+from raptor.objects import ObjectClass
+
+from .dynamics import (
+    ConstantVelocity,
+    DynamicsModel,
+    Heading,
+    Static,
+    available_dynamics,
+    get_dynamics,
+    register_dynamics,
+    white_noise_q,
+)
+from .gating import GateResult, GateStatus, chi2_threshold, edge_z_scores
+from .init import init_pose_from_box, upright_quaternion
+from .measurement import MeasurementPrediction
+from .ukf import FilterBank, PoseStd, PoseUKF, UKFConfig, numba_available
+
+__all__ = [
+    "ConstantVelocity",
+    "DynamicsModel",
+    "FilterBank",
+    "GateResult",
+    "GateStatus",
+    "Heading",
+    "MeasurementPrediction",
+    "PoseStd",
+    "PoseUKF",
+    "Static",
+    "UKFConfig",
+    "available_dynamics",
+    "chi2_threshold",
+    "edge_z_scores",
+    "get_dynamics",
+    "init_from_box",
+    "init_from_pose",
+    "init_pose_from_box",
+    "numba_available",
+    "register_dynamics",
+    "upright_quaternion",
+    "white_noise_q",
+]
+
+
+def init_from_box(
+    obj: ObjectClass, camera: Camera, box: np.ndarray, config: UKFConfig | None = None
+) -> PoseUKF:
+    """A filter started from a single box (:meth:`PoseUKF.from_box`)."""
+    return PoseUKF.from_box(obj, camera, box, config=config)
+
+
+def init_from_pose(
+    obj: ObjectClass,
+    camera: Camera,
+    p_cam_obj: np.ndarray,
+    q_cam_obj: np.ndarray,
+    config: UKFConfig | None = None,
+    pos_std: float | None = None,
+    rot_std: float | None = None,
+) -> PoseUKF:
+    """A filter started from a given pose (:meth:`PoseUKF.from_pose`)."""
+    return PoseUKF.from_pose(
+        obj, camera, p_cam_obj, q_cam_obj, config=config, pos_std=pos_std, rot_std=rot_std
+    )

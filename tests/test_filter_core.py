@@ -1,0 +1,234 @@
+"""Filter core: sigma points, quaternion mean, kernels vs numpy/OpenCV, dynamics, gating."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from _filter_sim import boxes_of, camera
+from raptor.filter import (
+    GateStatus,
+    PoseUKF,
+    UKFConfig,
+    get_dynamics,
+    manifold,
+    register_dynamics,
+    white_noise_q,
+)
+from raptor.filter import kernels as K
+from raptor.geometry import (
+    box_residual,
+    min_area_rect,
+    quat_from_rotvec,
+    quat_multiply,
+    quat_to_rotvec,
+)
+from raptor.objects import builtin_classes
+
+CLASSES = builtin_classes()
+
+
+def _random_spd(rng: np.random.Generator, n: int = 12) -> np.ndarray:
+    A = rng.normal(size=(n, n)) * 0.1
+    return A @ A.T + 0.01 * np.eye(n)
+
+
+def test_sigma_points_use_cholesky_columns_and_reconstruct_P() -> None:
+    rng = np.random.default_rng(0)
+    P = _random_spd(rng)
+    assert np.max(np.abs(P - np.diag(np.diag(P)))) > 1e-3  # really non-diagonal
+    x = np.zeros(13)
+    x[6:10] = quat_from_rotvec(np.array([0.2, -0.1, 0.3]))
+    gamma, wm, wc = manifold.scaled_ut_weights(12, 0.5, 2.0, 0.0)
+    L = np.linalg.cholesky(P)
+    X = manifold.sigma_points(x, L, gamma)
+    xm, _ = manifold.state_mean_cov(X, wm, wc)
+    # covariance from the sigma points with the mean weights (alpha-independent identity)
+    D = manifold.boxminus(X, xm[None, :])
+    P_rec = (D * wm[:, None]).T @ D
+    np.testing.assert_allclose(P_rec, P, atol=1e-12)
+    np.testing.assert_allclose(xm[6:10] * np.sign(xm[9]), x[6:10] * np.sign(x[9]), atol=1e-12)
+    # the rows of L would not reconstruct P (the reference implementation's defect)
+    Xr = manifold.sigma_points(x, L.T, gamma)
+    Dr = manifold.boxminus(Xr, x[None, :])
+    assert np.max(np.abs((Dr * wm[:, None]).T @ Dr - P)) > 1e-3
+    # compiled sigma points agree
+    Xk = np.empty((25, 13))
+    K.sigma_points(x, L, gamma, Xk)
+    np.testing.assert_allclose(Xk, X, atol=1e-12)
+
+
+def test_quaternion_mean_is_intrinsic_not_componentwise() -> None:
+    rng = np.random.default_rng(1)
+    q0 = quat_from_rotvec(np.array([0.5, 1.0, -2.0]))
+    rv = rng.normal(size=(40, 3)) * 0.3
+    rv -= rv.mean(axis=0)  # zero-mean perturbations: the intrinsic mean is q0 to first order
+    qs = quat_multiply(quat_from_rotvec(rv), q0[None, :])
+    qs[::2] *= -1.0  # sign flips must not matter
+    w = np.full(40, 1.0 / 40)
+    qm = manifold.quat_mean(qs, w)
+    # defining property of the Karcher mean: the weighted deviations sum to zero
+    dev = quat_to_rotvec(quat_multiply(qs, np.array([-qm[0], -qm[1], -qm[2], qm[3]])[None, :]))
+    np.testing.assert_allclose(w @ dev, 0.0, atol=1e-10)
+    qk = np.empty(4)
+    K.quat_mean(qs, w, qs[0], qk)
+    assert abs(abs(qk @ qm) - 1.0) < 1e-12
+    # component-wise averaging with the sign flips gives garbage
+    naive = qs.mean(axis=0)
+    assert np.linalg.norm(naive) < 0.5
+
+
+def test_compiled_min_area_rect_matches_opencv() -> None:
+    rng = np.random.default_rng(2)
+    out = np.empty(5)
+    for it in range(500):
+        n = int(rng.integers(3, 40))
+        pts = rng.normal(size=(n, 2)) * rng.uniform(1, 150) + rng.uniform(0, 600, 2)
+        if it % 4 == 0:
+            pts = np.round(pts / 10.0) * 10.0  # duplicates and collinear points
+        K.min_area_rect(np.ascontiguousarray(pts), out)
+        _, (w, h), _ = cv2.minAreaRect(pts.astype(np.float32))
+        assert out[2] * out[3] == pytest.approx(w * h, rel=1e-4, abs=1e-2)
+        ref = min_area_rect(pts)
+        assert out[2] * out[3] == pytest.approx(ref[2] * ref[3], rel=1e-9, abs=1e-9)
+        # the box encloses every point (a rectangle of minimal area that misses points is wrong)
+        c, s_ = np.cos(out[4]), np.sin(out[4])
+        d = pts - out[:2]
+        assert np.all(np.abs(d @ [c, s_]) <= out[2] / 2 + 1e-6)
+        assert np.all(np.abs(d @ [-s_, c]) <= out[3] / 2 + 1e-6)
+
+
+def test_compiled_box_residual_matches_geometry() -> None:
+    rng = np.random.default_rng(3)
+    r = np.empty(5)
+    for _ in range(300):
+        z = np.r_[rng.uniform(0, 600, 2), rng.uniform(5, 200, 2), rng.uniform(-10, 10)]
+        zr = np.r_[rng.uniform(0, 600, 2), rng.uniform(5, 200, 2), rng.uniform(-10, 10)]
+        K.box_residual(z, zr, r)
+        np.testing.assert_allclose(r, box_residual(z, zr), atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["quadrotor", "laptop", "camera"])
+def test_compiled_filter_matches_numpy_reference(name: str) -> None:
+    obj = CLASSES[name]
+    cam = camera()
+    q = quat_from_rotvec(np.array([0.3, 0.5, 0.2]))
+    p = np.array([0.1, 0.05, 2.0])
+    rng = np.random.default_rng(4)
+    P = _random_spd(rng) * 0.05
+    fk = PoseUKF(obj, cam, p, q, P, v=[0.1, 0, 0], w=[0, 0.2, 0], config=UKFConfig(backend="numba"))
+    fn = PoseUKF(obj, cam, p, q, P, v=[0.1, 0, 0], w=[0, 0.2, 0], config=UKFConfig(backend="numpy"))
+    for f in (fk, fn):
+        f.predict(0.05)
+    mk, mn = fk.predict_measurement(), fn.predict_measurement()
+    np.testing.assert_allclose(box_residual(mk.z_hat, mn.z_hat), 0.0, atol=1e-8)
+    np.testing.assert_allclose(mk.S, mn.S, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(mk.P_xz, mn.P_xz, rtol=1e-8, atol=1e-10)
+    z = mk.z_hat + np.array([1.5, -1.0, 0.5, 0.5, 0.01])
+    gk, gn = fk.update(z), fn.update(z)
+    assert gk.status == gn.status and gk.d2 == pytest.approx(gn.d2, rel=1e-8)
+    np.testing.assert_allclose(fk.state, fn.state, atol=1e-10)
+    np.testing.assert_allclose(fk.covariance, fn.covariance, atol=1e-12)
+
+
+def test_process_noise_is_the_exact_double_integrator() -> None:
+    dt = 0.07
+    Q = white_noise_q(dt, 2.0, 0.5)
+    assert Q[0, 0] == pytest.approx(4.0 * dt**3 / 3)
+    assert Q[0, 3] == pytest.approx(4.0 * dt**2 / 2)
+    assert Q[3, 3] == pytest.approx(4.0 * dt)
+    assert Q[6, 9] == pytest.approx(0.25 * dt**2 / 2)
+    # exact discretisation: Q(2 dt) = F Q(dt) F^T + Q(dt) for the linear part
+    F = np.eye(12)
+    F[0:3, 3:6] = np.eye(3) * dt
+    F[6:9, 9:12] = np.eye(3) * dt
+    np.testing.assert_allclose(white_noise_q(2 * dt, 2.0, 0.5), F @ Q @ F.T + Q, atol=1e-15)
+
+
+@pytest.mark.parametrize("name", ["constant_velocity", "static", "heading"])
+def test_compiled_dynamics_match_numpy(name: str) -> None:
+    rng = np.random.default_rng(5)
+    X = np.zeros((7, 13))
+    X[:, 0:6] = rng.normal(size=(7, 6))
+    X[:, 6:10] = quat_from_rotvec(rng.normal(size=(7, 3)))
+    X[:, 10:13] = rng.normal(size=(7, 3))
+    model = get_dynamics(name)
+    assert model.kernel_id is not None
+    out = np.empty_like(X)
+    K.propagate(X, 0.1, model.kernel_id, out)
+    ref = model.propagate(X, 0.1)
+    np.testing.assert_allclose(out[:, 0:6], ref[:, 0:6], atol=1e-12)
+    np.testing.assert_allclose(np.abs(np.sum(out[:, 6:10] * ref[:, 6:10], axis=1)), 1.0, atol=1e-12)
+
+
+def test_registry_accepts_custom_model_and_rejects_unknown() -> None:
+    class Drift:
+        name = "drift_x"
+        kernel_id = None
+
+        def propagate(self, X: np.ndarray, dt: float) -> np.ndarray:
+            out = X.copy()
+            out[:, 0] += 0.5 * dt
+            return out
+
+        def process_noise(self, x: np.ndarray, dt: float, a: float, w: float) -> np.ndarray:
+            return white_noise_q(dt, a, w)
+
+    register_dynamics("drift_x", Drift)
+    f = PoseUKF.from_pose(
+        CLASSES["camera"], camera(), [0, 0, 1.0], [0, 0, 0, 1.0], dynamics=get_dynamics("drift_x")
+    )
+    f.predict(1.0)
+    assert f.position[0] == pytest.approx(0.5)
+    with pytest.raises(KeyError, match="unknown dynamics"):
+        get_dynamics("no_such_model")
+
+
+def test_gate_rejects_outlier_accepts_inlier_and_does_not_update() -> None:
+    obj = CLASSES["camera"]
+    cam = camera()
+    p, q = np.array([0.05, 0.02, 0.8]), quat_from_rotvec(np.array([0.4, 0.3, 0.1]))
+    f = PoseUKF.from_pose(obj, cam, p, q, pos_std=0.005, rot_std=0.02)
+    z = boxes_of(obj, cam, p[None], q[None])[0]
+    before = f.state
+    g_out = f.update(z + np.array([20.0, 0, 0, 0, 0]))
+    assert g_out.status is GateStatus.REJECTED_OUTLIER and not g_out.updated
+    assert g_out.d2 > g_out.threshold == pytest.approx(20.515, rel=1e-4)
+    np.testing.assert_array_equal(f.state, before)
+    g_in = f.update(z + np.array([1.0, -1.0, 0.5, 0, 0]))
+    assert g_in.status is GateStatus.ACCEPTED and g_in.updated
+    assert g_in.d2 < g_in.threshold
+    g_bad = f.gate(np.array([np.nan, 1, 1, 1, 0]))
+    assert g_bad.status is GateStatus.REJECTED_INVALID
+
+
+def test_equivalent_box_representations_give_identical_estimates() -> None:
+    obj = CLASSES["laptop"]
+    cam = camera()
+    p, q = np.array([0.05, 0.02, 1.0]), quat_from_rotvec(np.array([0.4, 0.3, 0.1]))
+    z = boxes_of(obj, cam, p[None], q[None])[0] + np.array([1.0, -0.5, 1.0, -1.0, 0.01])
+    cx, cy, w, h, a = z
+    reps = [z, np.array([cx, cy, h, w, a + np.pi / 2]), np.array([cx, cy, w, h, a + np.pi]),
+            np.array([cx, cy, h, w, a - np.pi / 2 + 4 * np.pi])]  # fmt: skip
+    states = []
+    for zr in reps:
+        f = PoseUKF.from_pose(obj, cam, p + 0.01, q, pos_std=0.03, rot_std=0.05)
+        f.predict(0.03)
+        f.update(zr)
+        states.append(f.state)
+    for s in states[1:]:
+        np.testing.assert_allclose(s, states[0], atol=1e-12)
+
+
+def test_edge_z_flags_box_near_the_border() -> None:
+    obj = CLASSES["camera"]
+    cam = camera()
+    q = quat_from_rotvec(np.array([0.1, 0.2, 0.0]))
+    centre = PoseUKF.from_pose(obj, cam, [0.0, 0.0, 1.0], q, pos_std=0.01, rot_std=0.02)
+    edge = PoseUKF.from_pose(obj, cam, [0.48, 0.0, 1.0], q, pos_std=0.01, rot_std=0.02)
+    zc = centre.predict_measurement().z_hat
+    ze = edge.predict_measurement().z_hat
+    assert centre.gate(zc).status is GateStatus.ACCEPTED
+    g = edge.gate(ze)
+    assert g.status is GateStatus.NEAR_EDGE and g.edge_z[2] < 2.33 < g.edge_z[0]
