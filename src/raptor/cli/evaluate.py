@@ -26,7 +26,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "sequence", type=Path, metavar="SEQ", help="sequence directory (with gt.csv)"
     )
-    parser.add_argument("poses", type=Path, metavar="POSES.csv", help="estimated poses (poses.csv)")
+    parser.add_argument("poses", type=Path, metavar="POSES.csv", nargs="?", default=None,
+                        help="estimated poses (poses.csv); optional with --boxes")
+    parser.add_argument(
+        "--boxes", type=Path, default=None, metavar="FILE",
+        help="also score front-end boxes (boxes.csv layout) against SEQ/gt_boxes.csv: rotated "
+        "IoU, centre and angle error, frames until the score drops after leaving the view",
+    )
     parser.add_argument(
         "--out", type=Path, default=None, metavar="DIR",
         help="write metrics.json, errors.csv and CDF plots (PNG) into DIR",
@@ -55,9 +61,32 @@ def parse_symmetric(items: list[str]) -> dict[str, str]:
     return out
 
 
+def _run_boxes(args: argparse.Namespace) -> None:
+    from raptor.eval_boxes import evaluate_boxes, format_box_table, write_box_report
+    from raptor.io import load_sequence, read_boxes
+
+    sequence = load_sequence(args.sequence)
+    if sequence.gt_boxes is None:
+        raise InputError("gt_boxes.csv is missing (needed by --boxes)",
+                         args.sequence / "gt_boxes.csv")
+    boxes = read_boxes(args.boxes, frames=sequence.frames, classes=sequence.classes)
+    report = evaluate_boxes(boxes, sequence.gt_boxes, sequence.n_frames)
+    print(format_box_table(report))
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        print(f"wrote {write_box_report(report, args.out / 'box_metrics.json')}")
+
+
 def run(args: argparse.Namespace) -> int:
     from raptor.eval import EvalConfig, evaluate, format_table, write_report
     from raptor.io import load_sequence, read_poses
+
+    if args.boxes is not None:
+        _run_boxes(args)
+        if args.poses is None:
+            return 0
+    if args.poses is None:
+        raise InputError("give POSES.csv (or --boxes FILE)")
 
     config = EvalConfig(protocol=args.protocol, symmetric_classes=parse_symmetric(args.symmetric))
     sequence = load_sequence(args.sequence)
