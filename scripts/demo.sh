@@ -1,7 +1,11 @@
 #!/usr/bin/env bash
-# The main job on a built-in example: simulate a drone flight (the target leaves and re-enters the
-# view), track it with the back-end, and evaluate against the ground truth.
-# Outputs go to runs/demo/ (poses.csv, TUM trajectories, metrics.json, error plots).
+# The main job on a built-in example: render a drone flight (the target leaves and re-enters the
+# view and passes behind occluders), run the whole loop on its images (built-in detector and
+# `flow` tracker; the oracle detector, loudly announced, while the default model is not shipped),
+# print the accuracy table, the per-stage timing and the frame rate, and write the overlay video
+# and the error plots.
+# Outputs go to runs/demo/: seq/ (the rendered sequence), track/ (poses.csv, boxes.csv, tum/,
+# metrics.json, cdf_*.png, overlay.mp4).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bash scripts/setup.sh
@@ -9,7 +13,8 @@ export PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
 export MPLBACKEND=Agg
 out=runs/demo
 rm -rf "$out"
-.venv/bin/raptor simulate --scenario drone --seed 7 --out "$out/seq"
-.venv/bin/raptor track "$out/seq" --out "$out/track"
-.venv/bin/raptor evaluate "$out/seq" "$out/track/poses.csv" --out "$out/eval"
-echo "demo outputs: $out/track (poses.csv, tum/), $out/eval (metrics.json, plots)"
+.venv/bin/raptor simulate --scenario drone --render --seed 7 --frames 300 --out "$out/seq"
+# detection mode (no init.csv); the simulator's camera trajectory is the robot's odometry
+.venv/bin/raptor track "$out/seq" --out "$out/track" --no-init --ego auto \
+  --video "$out/track/overlay.mp4"
+echo "demo outputs: $out/track (poses.csv, boxes.csv, tum/, metrics.json, cdf_*.png, overlay video)"

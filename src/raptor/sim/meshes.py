@@ -121,6 +121,12 @@ def _quadrotor() -> list[_Part]:
         parts.append(_Part(rotor, colour))
         leg = _box((0.008, 0.008, 0.06), (0.04 * c, 0.04 * s, -0.02))
         parts.append(_Part(leg, (0.1, 0.1, 0.1)))
+    # A circular prop guard around the rotors: the class models the quadrotor as a cylinder about
+    # its z axis (yaw-symmetric), and the guard makes the rendered outline match that model at
+    # every yaw (an unguarded "x" frame is up to ~25 % narrower seen along a diagonal).
+    guard = tm.creation.annulus(r_min=0.152, r_max=0.16, height=0.012, sections=32)
+    guard.apply_transform(_xform(trans=(0.0, 0.0, 0.048)))
+    parts.append(_Part(guard, (0.2, 0.2, 0.22)))
     skid = _box((0.008, 0.11, 0.006), (0.0, 0.0, -0.047))
     for dx in (-0.04, 0.04):
         s2 = skid.copy()
