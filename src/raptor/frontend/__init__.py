@@ -1,0 +1,1 @@
+"""Image front-end: visual trackers (:mod:`raptor.frontend.track`) and detectors."""

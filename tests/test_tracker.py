@@ -1,0 +1,213 @@
+"""Tests of raptor.frontend.track on small synthetic clips (seeded).
+
+The clip: a two-colour textured rectangle (the object) turning and moving over a smooth random
+background; the ground truth is the min-area box of the drawn polygon's pixel squares.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from raptor.errors import InputError
+from raptor.eval_boxes import rotated_iou
+from raptor.frontend.track import (
+    BoxTracker,
+    TrackPrior,
+    TrackResult,
+    as_angled_box,
+    make_tracker,
+    register_tracker,
+    tracker_names,
+)
+from raptor.frontend.track.mask import MaskBoxTracker, mask_min_area_box
+from raptor.frontend.track.opencv import CLASSICAL, LEARNED
+from raptor.geometry import box_corners, box_residual
+
+W, H = 320, 240
+
+
+def _background(rng: np.random.Generator) -> np.ndarray:
+    noise = rng.uniform(0, 255, size=(H // 8, W // 8, 3)).astype(np.float32)
+    bg = cv2.resize(noise, (W, H), interpolation=cv2.INTER_CUBIC)
+    fine = rng.normal(0, 12, size=(H, W, 3))
+    return np.clip(0.5 * bg + 40 + fine, 0, 255).astype(np.uint8)
+
+
+MASKS: list[np.ndarray] = []
+
+
+def make_clip(n: int = 40, seed: int = 0, turn_deg: float = 2.0, occlude: tuple[int, int] | None
+              = None, exit_after: int | None = None) -> tuple[list[np.ndarray], np.ndarray,
+                                                              np.ndarray]:
+    """Frames, ground-truth boxes (n, 5) and visibility (n,) of a turning textured rectangle.
+    The visible masks of the last clip made are left in ``MASKS``."""
+    MASKS.clear()
+    rng = np.random.default_rng(seed)
+    bg = _background(rng)
+    frames, gts, vis = [], [], []
+    for i in range(n):
+        img = bg.copy()
+        cx, cy = 120 + 2.0 * i, 110 + 0.8 * i
+        if exit_after is not None and i > exit_after:
+            cx += 25.0 * (i - exit_after)
+        ang = np.deg2rad(10 + turn_deg * i)
+        box = np.array([cx, cy, 70.0, 40.0, ang])
+        corners = box_corners(box)
+        mask = np.zeros((H, W), np.uint8)
+        cv2.fillConvexPoly(mask, np.round(corners * 16).astype(np.int32), 1, cv2.LINE_8, 4)
+        # two colours (red half, yellow half) with a checker texture for the optical flow
+        u = np.array([np.cos(ang), np.sin(ang)])
+        yy, xx = np.mgrid[0:H, 0:W]
+        along = (xx - cx) * u[0] + (yy - cy) * u[1]
+        across = -(xx - cx) * u[1] + (yy - cy) * u[0]
+        checker = ((np.floor(along / 6) + np.floor(across / 6)) % 2).astype(bool)
+        col = np.where((along < 0)[..., None], [30, 30, 220], [30, 220, 230]).astype(np.uint8)
+        col = np.where(checker[..., None], col // 2 + 20, col).astype(np.uint8)
+        m = mask.astype(bool)
+        img[m] = col[m]
+        if occlude is not None and occlude[0] <= i < occlude[1]:
+            img[40:200, 60:300] = bg[0:160, 0:240]   # an unrelated patch covers the object
+            m = np.zeros_like(m)
+        MASKS.append(m)
+        gb = mask_min_area_box(m) if m.any() else None
+        frames.append(img)
+        gts.append(gb if gb is not None else np.full(5, np.nan))
+        vis.append(float(m.any()))
+    return frames, np.array(gts), np.array(vis)
+
+
+def run_tracker(tr: BoxTracker, frames: list[np.ndarray], box0: np.ndarray,
+                prior: list[TrackPrior | None] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    tr.init(frames[0], box0)
+    boxes, scores = [as_angled_box(box0)], [1.0]
+    for i, f in enumerate(frames[1:], start=1):
+        r = tr.update(f, None if prior is None else prior[i])
+        assert isinstance(r, TrackResult)
+        assert r.box.shape == (5,) and np.all(np.isfinite(r.box))
+        assert 0.0 <= r.score <= 1.0
+        boxes.append(r.box)
+        scores.append(r.score)
+    return np.array(boxes), np.array(scores)
+
+
+def test_flow_follows_rotating_object() -> None:
+    frames, gt, _ = make_clip(n=40, turn_deg=2.0)
+    boxes, scores = run_tracker(make_tracker("flow"), frames, gt[0])
+    iou = rotated_iou(boxes, gt)
+    ang_err = np.degrees(np.abs(box_residual(boxes, gt)[:, 4]))
+    # the object turns by 78 degrees over the clip: a box that did not follow would be far off
+    assert np.median(iou) > 0.8
+    assert iou[-5:].min() > 0.7
+    assert np.median(ang_err) < 2.5
+    assert np.percentile(ang_err, 90) < 6.0
+    turned = np.degrees(np.abs(box_residual(boxes[-1], boxes[0])[4]))
+    assert turned > 5.0   # not the first box (the relative angle wraps modulo 90 deg)
+    assert scores[1:].min() > 0.5
+
+
+def test_flow_score_drops_when_occluded() -> None:
+    frames, gt, _ = make_clip(n=30, occlude=(15, 25))
+    _, scores = run_tracker(make_tracker("flow"), frames, gt[0])
+    assert scores[1:15].min() > 0.5
+    assert scores[16:25].max() < 0.3
+
+
+def test_flow_score_drops_after_leaving_view() -> None:
+    frames, gt, vis = make_clip(n=30, exit_after=10)
+    _, scores = run_tracker(make_tracker("flow"), frames, gt[0])
+    gone = np.nonzero(vis == 0)[0]
+    assert gone.size > 3
+    assert scores[1:10].min() > 0.5
+    assert scores[gone[1]:].max() < 0.3
+
+
+def test_prior_is_not_echoed() -> None:
+    frames, gt, _ = make_clip(n=12)
+    wrong = [TrackPrior(g + np.array([40.0, -30.0, 10.0, 5.0, 0.3]), np.eye(5) * 25.0)
+             for g in gt]
+    boxes, _ = run_tracker(make_tracker("flow"), frames, gt[0], prior=list(wrong))
+    assert np.median(rotated_iou(boxes, gt)) > 0.8
+    assert np.all(rotated_iou(boxes[1:], np.array([p.z_hat for p in wrong[1:]])) < 0.5)
+
+
+@pytest.mark.parametrize("name", sorted(CLASSICAL))
+def test_every_adapter_runs_through_the_interface(name: str) -> None:
+    frames, gt, _ = make_clip(n=8, turn_deg=1.0)
+    tr = make_tracker(name)
+    assert isinstance(tr, BoxTracker)
+    # init with an axis-aligned box (4,) xyxy works as well as an angled one
+    c = box_corners(gt[0])
+    xyxy = np.array([*np.floor(c.min(0)), *np.ceil(c.max(0))])
+    boxes, scores = run_tracker(tr, frames, xyxy)
+    assert rotated_iou(boxes[-1], gt[-1]) > 0.4, name
+    assert np.median(scores[1:]) > 0.3, name   # a followed object is not reported lost
+
+
+@pytest.mark.parametrize("name", sorted(LEARNED))
+def test_learned_adapters_need_model_files(name: str, tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="needs the ONNX model path"):
+        make_tracker(name)
+    models = {k: str(tmp_path / f"{k}.onnx") for k in LEARNED[name]}
+    with pytest.raises(InputError) as exc:
+        make_tracker(name, {"models": models})
+    assert exc.value.path is not None and exc.value.path.name.endswith(".onnx")
+
+
+def test_registry() -> None:
+    names = tracker_names()
+    assert {"flow", "csrt", "kcf", "mil", "medianflow", "mosse", "nano", "vit",
+            "dasiamrpn"} <= set(names)
+    with pytest.raises(InputError, match="unknown tracker"):
+        make_tracker("nope")
+    with pytest.raises(InputError, match="unknown flow tracker options"):
+        make_tracker("flow", {"bogus": 1})
+
+    class Fixed:
+        def init(self, image: np.ndarray, box: np.ndarray) -> None:
+            self.b = as_angled_box(box)
+
+        def update(self, image: np.ndarray, prior: TrackPrior | None = None) -> TrackResult:
+            return TrackResult(self.b, 0.5)
+
+    register_tracker("fixed_test", lambda cfg: Fixed())
+    t = make_tracker("fixed_test")
+    t.init(np.zeros((10, 10, 3), np.uint8), np.array([1, 2, 5, 6]))
+    assert np.allclose(t.update(np.zeros((10, 10, 3), np.uint8)).box, [3, 4, 5, 5, 0])
+
+
+def test_as_angled_box() -> None:
+    assert np.allclose(as_angled_box([10, 20, 29, 59]), [19.5, 39.5, 20, 40, 0])
+    b = as_angled_box([5, 5, 10, 20, np.pi / 2])
+    assert np.allclose(box_residual(b, [5, 5, 10, 20, np.pi / 2]), 0, atol=1e-12)
+    with pytest.raises(InputError):
+        as_angled_box([0, 0, -1, 3, 0])
+    with pytest.raises(InputError):
+        as_angled_box([1, 2, 3])
+
+
+def test_mask_extension_point() -> None:
+    frames, gt, _ = make_clip(n=5)
+
+    masks = list(MASKS)
+
+    class Oracle:
+        """Returns the drawn object's mask (stands in for SiamMask)."""
+
+        def init(self, image: np.ndarray, box_xywh: tuple[int, int, int, int]) -> None:
+            self.i = 0
+            self.xywh = box_xywh
+
+        def predict(self, image: np.ndarray) -> tuple[np.ndarray, float]:
+            self.i += 1
+            return masks[self.i], 0.9
+
+    tr = MaskBoxTracker(Oracle())
+    tr.init(frames[0], gt[0])
+    for i in range(1, 4):
+        res = tr.update(frames[i])
+    assert res.mask is not None and res.score == pytest.approx(0.9)
+    assert rotated_iou(res.box, gt[3]) > 0.99
