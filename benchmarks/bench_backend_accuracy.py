@@ -12,6 +12,10 @@ and prints markdown tables:
 * step time of each tracker;
 * the issue's targets, each marked met or missed.
 
+``raptor`` runs with the sequence's camera poses (camera_poses.txt, ``BackendConfig.ego_poses``,
+like the authors' filter, which used the motion-capture ego pose); ``raptor-no-ego`` without them
+(apparent motion only; drone with ``level_camera``: upright prior).
+
 Tabletop runs start from init.csv (6-PACK protocol: first-frame ground truth + uniform 2 cm
 noise) for raptor and filterpy; the drone runs start from the first box.
 
@@ -31,7 +35,8 @@ import platform
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +50,7 @@ from raptor.objects import ObjectClass
 from raptor.pipeline import BackendConfig, TrackingResult, track_boxes
 from raptor.sim import TABLETOP_CLASSES, SimConfig, write_simulated_sequence
 
-TRACKERS = ("raptor", "single-frame", "filterpy")
+TRACKERS = ("raptor", "raptor-no-ego", "single-frame", "filterpy")
 SECTION = "## Back-end accuracy"
 #: The authors' filter and their single-frame baseline (issue 3), medians: (m, deg).
 AUTHORS = {"drone": (0.10, 3.2), "tabletop": (0.021, 12.9)}
@@ -165,6 +170,9 @@ class ScenarioRun:
     nees: list[np.ndarray] = field(default_factory=list)
     nees_dof: list[np.ndarray] = field(default_factory=list)
     run_nees: list[float] = field(default_factory=list)  # per seed: mean NEES / dof
+    nees_ne: list[np.ndarray] = field(default_factory=list)  # the same without ego poses
+    nees_dof_ne: list[np.ndarray] = field(default_factory=list)
+    run_nees_ne: list[float] = field(default_factory=list)
     seeds: list[int] = field(default_factory=list)
     frames_per_seq: int = 0
 
@@ -187,10 +195,15 @@ def run_one(
     cfg = BackendConfig(
         ukf=config.ukf, lost_after_s=config.lost_after_s, use_init=use_init,
         reacquire=config.reacquire, dynamics=config.dynamics,
+        ego_poses=seq_dir / "camera_poses.txt",
     )
     res = track_boxes(seq, config=cfg)
     step = np.array([res.timing.step_median_s])
     results["raptor"] = (res.poses, step)
+    # without camera poses: apparent motion only; the drone's camera is level (upright prior)
+    cfg_ne = replace(cfg, ego_poses=None, level_camera=scenario == "drone")
+    res_ne = track_boxes(seq, config=cfg_ne)
+    results["raptor-no-ego"] = (res_ne.poses, np.array([res_ne.timing.step_median_s]))
     sf = track_single_frame(seq)
     results["single-frame"] = (sf.poses, sf.step_time_s)
     from raptor.baselines import FilterpyConfig
@@ -211,6 +224,11 @@ def run_one(
     run.nees_dof.append(dof)
     if nees.size:
         run.run_nees.append(float(np.mean(nees / dof)))
+    nees, dof = pose_nees(seq, res_ne)
+    run.nees_ne.append(nees)
+    run.nees_dof_ne.append(dof)
+    if nees.size:
+        run.run_nees_ne.append(float(np.mean(nees / dof)))
     run.seeds.append(seed)
     run.frames_per_seq = len(seq.frames)
 
@@ -262,8 +280,8 @@ def format_report(runs: dict[str, ScenarioRun], command: str, elapsed_s: float) 
             "",
             "Tabletop per class (medians, translation m / rotation deg):",
             "",
-            "| class | raptor | single-frame | filterpy |",
-            "|---|---|---|---|",
+            "| class | raptor | raptor-no-ego | single-frame | filterpy |",
+            "|---|---|---|---|---|",
         ]
         for cname, pools in sorted(runs["tabletop"].per_class.items()):
             cells = []
@@ -281,27 +299,32 @@ def format_report(runs: dict[str, ScenarioRun], command: str, elapsed_s: float) 
         "'in 95 %' is the share of frames whose NEES is below its chi-square 0.95 quantile "
         "(0.95 for a consistent filter).",
         "",
-        "| scenario | frames | ANEES / dof | band (95 %) | per-seed ANEES / dof (min-max) "
+        "| scenario (tracker) | frames | ANEES / dof | band (95 %) "
+        "| per-seed ANEES / dof (min-max) "
         "| in 95 % |",
         "|---|---|---|---|---|---|",
     ]
     for sc, run in runs.items():
-        if not run.nees:
-            continue
-        nees = np.concatenate(run.nees)
-        dof = np.concatenate(run.nees_dof)
-        if nees.size == 0:
-            continue
-        d = float(np.mean(dof))
-        R = len(run.run_nees)
-        lo = chi2.ppf(0.025, R * d) / (R * d)
-        hi = chi2.ppf(0.975, R * d) / (R * d)
-        anees = float(np.mean(nees / dof))
-        share = float(np.mean(nees <= chi2.ppf(0.95, dof)))
-        lines.append(
-            f"| {sc} | {nees.size} | {anees:.2f} | [{lo:.2f}, {hi:.2f}] | "
-            f"{min(run.run_nees):.2f}-{max(run.run_nees):.2f} | {share * 100:.1f} % |"
-        )
+        for label, nl, dl, rl in (
+            ("raptor", run.nees, run.nees_dof, run.run_nees),
+            ("raptor-no-ego", run.nees_ne, run.nees_dof_ne, run.run_nees_ne),
+        ):
+            if not nl:
+                continue
+            nees = np.concatenate(nl)
+            dof = np.concatenate(dl)
+            if nees.size == 0:
+                continue
+            d = float(np.mean(dof))
+            R = len(rl)
+            lo = chi2.ppf(0.025, R * d) / (R * d)
+            hi = chi2.ppf(0.975, R * d) / (R * d)
+            anees = float(np.mean(nees / dof))
+            share = float(np.mean(nees <= chi2.ppf(0.95, dof)))
+            lines.append(
+                f"| {sc} ({label}) | {nees.size} | {anees:.2f} | [{lo:.2f}, {hi:.2f}] | "
+                f"{min(rl):.2f}-{max(rl):.2f} | {share * 100:.1f} % |"
+            )
     lines += ["", "Targets (issue 3, item 9):", ""]
     lines += [f"- {t}" for t in check_targets(runs)]
     fp_fail = sum(r.pools["filterpy"].failures for r in runs.values())
@@ -321,49 +344,59 @@ def check_targets(runs: dict[str, ScenarioRun]) -> list[str]:
         return "met" if ok else "**missed**"
 
     for sc, run in runs.items():
-        r = run.pools["raptor"].stats()
-        s = run.pools["single-frame"].stats()
-        f = run.pools["filterpy"].stats()
-        ok = r["t_med"] <= 0.5 * s["t_med"]
+        for tracker in ("raptor", "raptor-no-ego"):
+            out += [f"{sc}, {tracker}: " + t for t in _targets_of(sc, run, tracker, mark)]
+    return out
+
+
+def _targets_of(
+    sc: str, run: ScenarioRun, tracker: str, mark: Callable[[bool], str]
+) -> list[str]:
+    out = []
+    r = run.pools[tracker].stats()
+    s = run.pools["single-frame"].stats()
+    f = run.pools["filterpy"].stats()
+    ok = r["t_med"] <= 0.5 * s["t_med"]
+    out.append(
+        f"translation median {r['t_med']:.3f} m <= 0.5 x single-frame {s['t_med']:.3f} m: "
+        f"{mark(ok)}"
+    )
+    if sc == "drone":
+        ok = r["r_med"] <= 0.8 * s["r_med"]
         out.append(
-            f"{sc}: translation median {r['t_med']:.3f} m <= 0.5 x single-frame "
-            f"{s['t_med']:.3f} m: {mark(ok)}"
+            f"rotation median {r['r_med']:.2f} deg <= 0.8 x single-frame {s['r_med']:.2f} deg: "
+            f"{mark(ok)}"
         )
-        if sc == "drone":
-            ok = r["r_med"] <= 0.8 * s["r_med"]
-            out.append(
-                f"drone: rotation median {r['r_med']:.2f} deg <= 0.8 x single-frame "
-                f"{s['r_med']:.2f} deg: {mark(ok)}"
-            )
-        else:
-            out.append(f"{sc}: rotation median {r['r_med']:.2f} deg <= 10 deg: "
-                       f"{mark(r['r_med'] <= 10.0)}")
-            worst = max(
-                (pools["raptor"].stats()["r_med"], c) for c, pools in run.per_class.items()
-            )
-            out.append(f"{sc}: worst class rotation median {worst[0]:.2f} deg ({worst[1]}) "
-                       f"<= 20 deg: {mark(worst[0] <= 20.0)}")
+    else:
+        out.append(f"rotation median {r['r_med']:.2f} deg <= 10 deg: {mark(r['r_med'] <= 10.0)}")
+        worst = max((pools[tracker].stats()["r_med"], c) for c, pools in run.per_class.items())
+        out.append(f"worst class rotation median {worst[0]:.2f} deg ({worst[1]}) <= 20 deg: "
+                   f"{mark(worst[0] <= 20.0)}")
+    out.append(
+        f"below filterpy (t {f['t_med']:.3f} m, r {f['r_med']:.2f} deg): "
+        f"{mark(r['t_med'] < f['t_med'] and r['r_med'] < f['r_med'])}"
+    )
+    if sc in AUTHORS:
+        a = AUTHORS[sc]
         out.append(
-            f"{sc}: below filterpy (t {f['t_med']:.3f} m, r {f['r_med']:.2f} deg): "
-            f"{mark(r['t_med'] < f['t_med'] and r['r_med'] < f['r_med'])}"
+            f"beats the authors' filter ({a[0]} m / {a[1]} deg): "
+            f"{mark(r['t_med'] < a[0] and r['r_med'] < a[1])}"
         )
-        if sc in AUTHORS:
-            a = AUTHORS[sc]
-            out.append(
-                f"{sc}: beats the authors' filter ({a[0]} m / {a[1]} deg): "
-                f"{mark(r['t_med'] < a[0] and r['r_med'] < a[1])}"
-            )
-        if run.nees:
-            nees = np.concatenate(run.nees)
-            dof = np.concatenate(run.nees_dof)
-            if nees.size:
-                d = float(np.mean(dof))
-                R = len(run.run_nees)
-                lo = chi2.ppf(0.025, R * d) / (R * d)
-                hi = chi2.ppf(0.975, R * d) / (R * d)
-                anees = float(np.mean(nees / dof))
-                out.append(f"{sc}: ANEES / dof {anees:.2f} in [{lo:.2f}, {hi:.2f}]: "
-                           f"{mark(lo <= anees <= hi)}")
+    nl, dl, rl = (
+        (run.nees, run.nees_dof, run.run_nees) if tracker == "raptor"
+        else (run.nees_ne, run.nees_dof_ne, run.run_nees_ne)
+    )
+    if nl:
+        nees = np.concatenate(nl)
+        dof = np.concatenate(dl)
+        if nees.size:
+            d = float(np.mean(dof))
+            R = len(rl)
+            lo = chi2.ppf(0.025, R * d) / (R * d)
+            hi = chi2.ppf(0.975, R * d) / (R * d)
+            anees = float(np.mean(nees / dof))
+            out.append(f"ANEES / dof {anees:.2f} in [{lo:.2f}, {hi:.2f}]: "
+                       f"{mark(lo <= anees <= hi)}")
     return out
 
 

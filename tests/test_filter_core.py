@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -14,11 +16,13 @@ from raptor.filter import (
     get_dynamics,
     manifold,
     register_dynamics,
+    upright_quaternion,
     white_noise_q,
 )
 from raptor.filter import kernels as K
 from raptor.geometry import (
     box_residual,
+    matrix_from_quat,
     min_area_rect,
     quat_from_rotvec,
     quat_multiply,
@@ -232,3 +236,74 @@ def test_edge_z_flags_box_near_the_border() -> None:
     assert centre.gate(zc).status is GateStatus.ACCEPTED
     g = edge.gate(ze)
     assert g.status is GateStatus.NEAR_EDGE and g.edge_z[2] < 2.33 < g.edge_z[0]
+
+
+def test_transform_frame_round_trip_and_congruence() -> None:
+    from raptor.filter import PoseUKF
+    from raptor.geometry import quat_from_rotvec as qrv
+
+    obj = CLASSES["camera"]
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(12, 12))
+    P = A @ A.T * 1e-3 + np.eye(12) * 1e-4
+    f = PoseUKF(obj, camera(), [0.1, -0.05, 0.8], qrv(np.array([0.2, -0.4, 0.1])), P,
+                v=[0.1, 0.0, -0.2], w=[0.0, 0.3, 0.1])
+    x0, P0 = f.state, f.covariance
+    R = matrix_from_quat(qrv(np.array([0.3, 0.5, -0.2])))
+    t = np.array([0.2, -0.1, 0.05])
+    f.transform_frame(R, t)
+    assert np.allclose(f.position, R @ x0[0:3] + t)
+    assert np.allclose(f.velocity, R @ x0[3:6])
+    assert np.allclose(np.linalg.eigvalsh(f.covariance), np.linalg.eigvalsh(P0))
+    f.transform_frame(R.T, -R.T @ t)  # and back
+    assert np.allclose(f.state[0:6], x0[0:6]) and np.allclose(f.state[10:13], x0[10:13])
+    assert abs(abs(float(f.quaternion @ x0[6:10])) - 1.0) < 1e-12
+    assert np.allclose(f.covariance, P0, atol=1e-14)
+
+
+def test_robust_update_limits_an_in_gate_outlier() -> None:
+    from raptor.filter import PoseUKF, UKFConfig
+
+    obj = CLASSES["quadrotor"]
+    cam = camera()
+    p, q = np.array([0.0, 0.0, 3.0]), np.array([0.0, 0.0, 0.0, 1.0])
+    z = boxes_of(obj, cam, p[None], q[None])[0]
+    moves = []
+    for rp in (None, 0.99):
+        f = PoseUKF.from_pose(
+            obj, cam, p, q, config=UKFConfig(robust_probability=rp), pos_std=0.02, rot_std=0.05
+        )
+        S = f.predict_measurement().S
+        # a box whose d2 is about 18: inside the 0.999 gate (20.5), beyond the 0.99 level (15.1)
+        dz = np.zeros(5)
+        dz[0] = math.sqrt(18.0 * S[0, 0])
+        g = f.update(z + dz)
+        assert g.updated and 15.1 < g.d2 < 20.5
+        moves.append(float(np.linalg.norm(f.position - p)))
+    assert moves[1] < 0.9 * moves[0]
+
+
+def test_upright_prior_tilts_toward_up_and_keeps_yaw() -> None:
+    from raptor.filter import PoseUKF
+    from raptor.geometry import quat_from_rotvec as qrv
+
+    obj = CLASSES["camera"]  # up axis y
+    cam = camera()
+    q_up = upright_quaternion(obj)  # up -> camera -y
+    q_tilt = quat_multiply(
+        qrv(np.array([0.0, 0.0, 0.3])), quat_multiply(qrv(np.array([0.0, 0.5, 0.0])), q_up)
+    )
+    f = PoseUKF.from_pose(obj, cam, [0.0, 0.0, 1.0], q_tilt, rot_std=0.3)
+    up = np.array([0.0, -1.0, 0.0])
+    a = np.asarray(obj.up_axis)
+    tilt0 = math.acos(float(matrix_from_quat(f.quaternion) @ a @ up))
+    assert f.update_upright(up, 0.05)
+    tilt1 = math.acos(float(np.clip(matrix_from_quat(f.quaternion) @ a @ up, -1, 1)))
+    assert tilt1 < 0.2 * tilt0
+    # the rotation about the (camera) up direction is not touched: the heading of the body x
+    # axis projected on the horizontal plane stays where it was
+    def heading(qq: np.ndarray) -> float:
+        xb = matrix_from_quat(qq)[:, 0]
+        return math.atan2(xb[2], xb[0])
+
+    assert abs(heading(f.quaternion) - heading(q_tilt)) < 0.05

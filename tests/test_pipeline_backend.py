@@ -279,3 +279,15 @@ def test_noise_free_sequence_is_tracked_accurately(tmp_path: Path) -> None:
     pred = min_area_rect(seq.camera.project(pts))
     assert seq.boxes is not None
     assert np.median(np.abs(pred[:, :2] - seq.boxes.box[:, :2])) < 2.0
+
+
+def test_noise_free_with_ego_poses_stays_on_the_truth(tmp_path: Path) -> None:
+    # exact boxes, exact init, camera poses: the static object is exactly the model, so the
+    # estimate must stay on the truth (errors ~0) and every box is accepted
+    seq = _sim(tmp_path, "exact_ego", scenario="tabletop", seed=2, frames=150,
+               class_name="camera", noise=BoxNoise.none(), init_noise_m=0.0)
+    cfg = BackendConfig(ego_poses=seq.root / "camera_poses.txt")
+    res = track_boxes(seq, config=cfg)
+    assert res.summary.rejected == 0
+    t_med, r_med = _errors(seq, res.poses)
+    assert t_med < 0.001 and r_med < 0.3

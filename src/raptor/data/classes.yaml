@@ -26,9 +26,9 @@ classes:
     up: z
     dynamics: constant_velocity
     noise:
-      meas_std: [2.0, 2.0, 3.0, 3.0, 0.05]
+      meas_std: [1.5, 1.5, 2.0, 2.0, 0.03]
       accel_std: 2.0
-      ang_accel_std: 2.0
+      ang_accel_std: 0.3
       init_pos_std: 0.3
       init_vel_std: 0.1
       init_rot_std: 0.3
@@ -43,9 +43,9 @@ classes:
     up: y
     dynamics: static
     noise: &tabletop_noise
-      meas_std: [2.0, 2.0, 3.0, 3.0, 0.04]
-      accel_std: 0.1
-      ang_accel_std: 0.3
+      meas_std: [1.5, 1.5, 2.0, 2.0, 0.03]
+      accel_std: 0.001
+      ang_accel_std: 0.003
       init_pos_std: 0.03
       init_vel_std: 0.01
       init_rot_std: 0.1

@@ -91,6 +91,9 @@ class UKFConfig:
         max_velocity_rel_std: the same cap on the velocity std-dev, as a fraction of the depth
             per second; ``max_angular_rate_std`` (rad/s) on the angular rate std-dev (they keep
             P well conditioned over long gaps).
+        max_cap_depth_m: the depth used by the relative caps is at most this (m), so a lost
+            filter whose mean runs away in depth cannot let its covariance grow with it without
+            bound (P stays well conditioned).
         max_consecutive_rejections: after this many consecutive ``REJECTED_OUTLIER`` boxes the
             next one is used anyway (status stays ``REJECTED_OUTLIER``, ``updated`` True): a
             long run of rejections means the prediction has drifted, not that every box is
@@ -101,6 +104,11 @@ class UKFConfig:
             ``n R`` each, re-drawing sigma points after every step (exact for a linear model; much
             better than one statistical linearisation over a wide spread).
         max_progressive_steps: cap on those steps (1 disables progressive updates).
+        robust_probability: robust (Huber-type) update: a box inside the gate whose ``d2``
+            exceeds ``chi2.ppf(robust_probability, 5)`` updates with its innovation covariance
+            ``S`` inflated by ``d2 / threshold`` (a Huber weight on the innovation; gain and
+            covariance reduction shrink together), so a gross error that slips through the gate
+            kicks the state less. None disables it.
         backend: ``"numba"`` (compiled kernels), ``"numpy"`` (reference) or ``"auto"``.
     """
 
@@ -119,9 +127,11 @@ class UKFConfig:
     max_rotation_std: float = 0.6
     max_velocity_rel_std: float = 1.0
     max_angular_rate_std: float = 3.0
+    max_cap_depth_m: float = 100.0
     max_consecutive_rejections: int = 0
     progressive_ratio: float = 25.0
     max_progressive_steps: int = 8
+    robust_probability: float | None = 0.99
     backend: Backend = "auto"
 
     def __post_init__(self) -> None:
@@ -131,6 +141,9 @@ class UKFConfig:
             raise ValueError("alpha and kappa give a non-positive sigma-point spread")
         if not 0.0 < self.gate_probability < 1.0:
             raise ValueError(f"gate_probability must be in (0, 1), got {self.gate_probability}")
+        rp = self.robust_probability
+        if rp is not None and not self.gate_probability >= rp > 0.0:
+            raise ValueError("robust_probability must be in (0, gate_probability] or None")
         if self.backend not in ("auto", "numba", "numpy"):
             raise ValueError(f"backend must be auto, numba or numpy, got {self.backend!r}")
         if self.backend == "numba" and not _HAVE_NUMBA:
@@ -349,6 +362,73 @@ class PoseUKF:
 
     # ------------------------------------------------------------------ filter steps
 
+    def transform_frame(self, R_new_old: FloatArray, t_new_old: FloatArray) -> None:
+        """Re-express the state in a new camera frame (known ego motion, exact, no noise added).
+
+        ``T_new_old = (R_new_old (3, 3), t_new_old (3,))`` maps points of the old camera frame to
+        the new one (``T_cam_now_cam_prev = inv(T_world_cam_now) T_world_cam_prev``):
+        ``p <- R p + t``, ``q <- q_R * q``, and the velocity ``v`` and angular rate ``w`` (the
+        object's motion relative to the world, in camera axes) turn with ``R``. The covariance is
+        rotated congruently (``B P B^T``, ``B = diag(R, R, R, R)``; the left rotation error turns
+        with the frame: ``exp(R dtheta) q_R q``), so it stays SPD and its eigenvalues do not
+        change. Used with camera poses (odometry): the filter then tracks the object's motion in
+        the world, so a static object is exactly ``static`` whatever the camera does.
+        """
+        from raptor.geometry import quat_from_matrix
+
+        R = np.asarray(R_new_old, dtype=np.float64).reshape(3, 3)
+        t = np.asarray(t_new_old, dtype=np.float64).reshape(3)
+        q_r = quat_normalize(quat_from_matrix(R))
+        x = self._x
+        x[0:3] = R @ x[0:3] + t
+        x[3:6] = R @ x[3:6]
+        x[6:10] = quat_normalize(quat_multiply(q_r, x[6:10]))
+        x[10:13] = R @ x[10:13]
+        P = self._P.reshape(4, 3, 4, 3)
+        P = np.einsum("ij,ajbk,lk->aibl", R, P, R).reshape(12, 12)
+        self._P = 0.5 * (P + P.T)
+        self._q_ref = quat_normalize(quat_multiply(q_r, self._q_ref))
+        self._pred = None
+
+    def update_upright(self, up_cam: FloatArray, std_rad: float) -> bool:
+        """Upright prior as a pseudo-measurement: the class's up axis should point along
+        ``up_cam (3,)`` (the world's up in the camera frame: from the ego pose, or camera ``-y``
+        for a level camera) with std-dev ``std_rad`` (per component of the unit-vector
+        difference, as the single-frame baseline's prior).
+
+        ``h(x) = R(q) a_up``; with the left rotation error ``R(exp(dtheta) q) a = u - [u]x dtheta``
+        the Jacobian is ``H = -[u]x`` on the rotation block (an EKF update: the prior is linear
+        enough near upright). Only the tilt is affected: ``H`` has no component about ``u``, so
+        yaw about the up axis is untouched. Returns False (no change) for a class without an up
+        axis or when the update is not possible.
+        """
+        up = self.obj.up_axis
+        if up is None or not (std_rad > 0.0 and math.isfinite(std_rad)):
+            return False
+        from raptor.geometry import matrix_from_quat
+
+        g = np.asarray(up_cam, dtype=np.float64).reshape(3)
+        g = g / np.linalg.norm(g)
+        u = matrix_from_quat(self._x[6:10]) @ np.asarray(up, dtype=np.float64)
+        H = np.zeros((3, 12))
+        H[:, 6:9] = -np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+        PHt = self._P @ H.T
+        S = H @ PHt + std_rad**2 * np.eye(3)
+        try:
+            K = np.linalg.solve(S, PHt.T).T
+        except np.linalg.LinAlgError:
+            return False
+        x_new = manifold.boxplus(self._x, K @ (g - u))
+        P_new = self._P - K @ S @ K.T
+        P_new = 0.5 * (P_new + P_new.T)
+        if not _is_spd(P_new):
+            P_new = manifold.nearest_spd(P_new)
+            self.n_repairs += 1
+        self._x, self._P = np.ascontiguousarray(x_new), np.ascontiguousarray(P_new)
+        self._pred = None
+        self._apply_symmetry()
+        return True
+
     def predict(self, dt: float) -> None:
         """Propagate the state ``dt`` s (``dt >= 0``; 0 is a no-op) with the dynamics model."""
         dt = float(dt)
@@ -390,7 +470,7 @@ class PoseUKF:
         P = self._P
         d = P.diagonal()
         cfg = self.config
-        depth = max(float(self._x[2]), 1e-3)
+        depth = min(max(float(self._x[2]), 1e-3), cfg.max_cap_depth_m)
         caps = (
             (cfg.max_position_rel_std * depth) ** 2,
             (cfg.max_velocity_rel_std * depth) ** 2,
@@ -538,7 +618,18 @@ class PoseUKF:
         pred = self._pred
         assert pred is not None
         n_steps = self._progressive_steps(pred.S)
-        if n_steps == 1:
+        rp = self.config.robust_probability
+        inflate = 1.0
+        if rp is not None and math.isfinite(g.d2):
+            thr_r = chi2_threshold(rp, 5)
+            if g.d2 > thr_r:
+                inflate = g.d2 / thr_r
+        if inflate > 1.0 and n_steps == 1:
+            # Huber-type weight thr / d2 on the innovation: the update uses S * d2 / thr (the
+            # gain and the covariance reduction shrink together, so P stays consistent)
+            robust = MeasurementPrediction(z_hat=pred.z_hat, S=pred.S * inflate, P_xz=pred.P_xz)
+            self._apply_update(g.residual, robust)
+        elif n_steps == 1:
             self._apply_update(g.residual, pred)
         else:
             # progressive update: n steps with noise n R each (exact for a linear model), sigma
@@ -546,7 +637,9 @@ class PoseUKF:
             # statistical linearisation over a wide spread
             zb = np.asarray(z, dtype=np.float64).reshape(5)
             R_saved = self._R
-            self._R = R_saved * n_steps
+            # robust weight: the noise R + (inflate - 1) S makes the whole update use S * inflate
+            R_eff = R_saved + (inflate - 1.0) * pred.S if inflate > 1.0 else R_saved
+            self._R = np.ascontiguousarray(R_eff * n_steps)
             try:
                 for _ in range(n_steps):
                     self._pred = None

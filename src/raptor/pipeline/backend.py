@@ -20,6 +20,16 @@ Object life cycle (per ``object_id``)
       outcome ``reinitialised``). A box that arrives after the deadline is therefore never gated
       against the stale prediction: a filter that has coasted for seconds restarts from the
       evidence in front of it.
+    * **Ego motion (optional).** With camera poses ``T_world_cam`` (``BackendConfig.ego_poses``, a
+      TUM file such as the simulator's camera_poses.txt, or ``BoxBackend(ego=...)``), every
+      filter is re-expressed in the new camera frame after each prediction
+      (:meth:`PoseUKF.transform_frame` with ``inv(T_world_cam(t)) T_world_cam(t_prev)``), so it
+      tracks the object's motion in the world: a static object is exactly the class's
+      ``static`` model and a drone's own motion is separated from the camera's. Without camera
+      poses the filter only sees the motion relative to the camera: a class whose dynamics is
+      ``static`` (static in the world) is then tracked with ``constant_velocity``, and the
+      camera's own motion (``camera_accel_std``, ``camera_ang_accel_std``) is added to every
+      class's process noise. The output is ``T_cam_obj`` either way.
     * **Divergence.** When the gate rejects ``max_consecutive_rejections`` boxes in a row (or
       reports ``filter_diverged``), the filter is re-initialised from the current box (the row is
       ``tracking``; the gate log keeps the gate's status for that box).
@@ -33,10 +43,13 @@ every box's outcome, step timing and a :class:`TrackingSummary`. ``on_frame`` re
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -50,7 +63,8 @@ from raptor.filter import (
     available_dynamics,
     get_dynamics,
 )
-from raptor.io import BoxTable, FrameTable, PoseTable, Sequence
+from raptor.geometry import matrix_from_quat, quat_normalize
+from raptor.io import BoxTable, FrameTable, PoseTable, Sequence, TumTrajectory, read_tum
 from raptor.objects import ObjectClass
 
 #: Status values of poses.csv rows.
@@ -83,6 +97,28 @@ class BackendConfig:
         dynamics: a dynamics-registry name used for every object instead of its class's own
             ``dynamics`` (None: the class's).
         record_covariance: keep the (12, 12) covariance of every row in the result (for NEES).
+        ego_poses: camera poses ``T_world_cam`` (TUM file) of the sequence: the filter then
+            tracks each object's motion in the world (see the module docstring). None: the
+            camera's motion is unknown (``track_boxes`` never picks camera_poses.txt up by
+            itself; pass it here, or ``raptor track --ego``).
+        camera_accel_std: without ego poses, the camera's own motion as a white-noise
+            acceleration density (m/s^2/sqrt(Hz)), added in quadrature to each class's
+            ``accel_std`` (the apparent motion of an object is its own plus the camera's).
+        camera_ang_accel_std: the same for the angular acceleration (rad/s^2/sqrt(Hz)).
+        upright_std: std-dev (rad) of the upright prior applied once per frame to every class
+            with an ``up`` axis (:meth:`PoseUKF.update_upright`): the world's up is
+            ``world_up`` turned into the camera frame by the ego pose; without ego poses the
+            prior is applied only with ``level_camera`` (up = camera ``-y``); ``inf`` disables
+            it. The issue allows both trackers the
+            upright prior; the single-frame baseline uses 0.25.
+        world_up: (3,) the world frame's up direction (ego poses only; z up by default).
+        level_camera: without ego poses, take the camera as level (world up = camera ``-y``)
+            for the upright prior (a hovering drone's camera; not a camera looking down at a
+            table).
+        camera_vel_std, camera_angvel_std: without ego poses, the typical speed (m/s) and
+            angular rate (rad/s) of the camera, added in quadrature to the class's initial
+            velocity and angular-rate std-devs (a track starts with zero apparent velocity, but
+            a moving camera gives a static object an apparent velocity).
     """
 
     ukf: UKFConfig = field(default_factory=UKFConfig)
@@ -92,10 +128,24 @@ class BackendConfig:
     max_consecutive_rejections: int = 5
     dynamics: str | None = None
     record_covariance: bool = True
+    ego_poses: Path | None = None
+    camera_accel_std: float = 0.5
+    camera_ang_accel_std: float = 0.5
+    camera_vel_std: float = 0.3
+    upright_std: float = 0.3
+    world_up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    level_camera: bool = False
+    camera_angvel_std: float = 0.7
 
     def __post_init__(self) -> None:
         if not self.lost_after_s > 0:
             raise InputError(f"lost_after_s must be positive, not {self.lost_after_s}")
+        for name in (
+            "camera_accel_std", "camera_ang_accel_std", "camera_vel_std", "camera_angvel_std"
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InputError(f"{name} must be a finite number >= 0, not {v}")
 
 
 @dataclass(frozen=True)
@@ -298,6 +348,35 @@ class _Track:
     t_filter: float  # timestamp the filter is at
     t_accepted: float  # timestamp of the last accepted box (or of the start)
     rejections: int = 0  # consecutive gated boxes that did not update the filter
+    cam: tuple[np.ndarray, np.ndarray] | None = None  # (R_world_cam, p_world_cam) of the state
+
+
+def camera_pose_at(traj: TumTrajectory, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(R_world_cam (3, 3), p_world_cam (3,))`` of a TUM trajectory at time ``t`` (linear
+    position, normalised-lerp rotation between the neighbouring poses; clamped at the ends)."""
+    ts = np.asarray(traj.timestamp, dtype=np.float64)
+    if len(ts) == 1 or t <= ts[0]:
+        return matrix_from_quat(traj.quat_xyzw[0]), np.array(traj.position[0], dtype=float)
+    if t >= ts[-1]:
+        return matrix_from_quat(traj.quat_xyzw[-1]), np.array(traj.position[-1], dtype=float)
+    i = int(np.searchsorted(ts, t, side="right")) - 1
+    a = (t - ts[i]) / (ts[i + 1] - ts[i])
+    p = (1.0 - a) * traj.position[i] + a * traj.position[i + 1]
+    q0 = np.asarray(traj.quat_xyzw[i], dtype=float)
+    q1 = np.asarray(traj.quat_xyzw[i + 1], dtype=float)
+    if float(q0 @ q1) < 0.0:
+        q1 = -q1
+    return matrix_from_quat(quat_normalize((1.0 - a) * q0 + a * q1)), np.asarray(p, dtype=float)
+
+
+def load_ego_trajectory(path: str | Path) -> TumTrajectory:
+    """Camera poses ``T_world_cam`` from a TUM file, validated (increasing timestamps)."""
+    traj = read_tum(path)
+    if len(traj) < 1:
+        raise InputError("the camera-pose file has no poses", Path(path))
+    if len(traj) > 1 and not np.all(np.diff(traj.timestamp) > 0):
+        raise InputError("camera-pose timestamps must strictly increase", Path(path))
+    return traj
 
 
 def _nan(n: int) -> np.ndarray:
@@ -312,6 +391,8 @@ class BoxBackend:
         classes: class name -> :class:`ObjectClass` (the sequence's objects.yaml).
         config: back-end settings.
         init: init.csv rows to start objects from (None: every object starts at its first box).
+        ego: camera poses ``T_world_cam`` (None: ``config.ego_poses`` is loaded when set, else
+            the camera motion is unknown).
     """
 
     def __init__(
@@ -320,7 +401,12 @@ class BoxBackend:
         classes: Mapping[str, ObjectClass],
         config: BackendConfig = BackendConfig(),
         init: PoseTable | None = None,
+        ego: TumTrajectory | None = None,
     ) -> None:
+        if ego is None and config.ego_poses is not None:
+            ego = load_ego_trajectory(config.ego_poses)
+        self.ego = ego
+        self._filter_classes: dict[str, ObjectClass] = {}
         self.camera = camera
         self.classes = dict(classes)
         self.config = config
@@ -359,15 +445,67 @@ class BoxBackend:
     def _dynamics_model(self) -> DynamicsModel | None:
         return None if self.config.dynamics is None else get_dynamics(self.config.dynamics)
 
+    def filter_class(self, obj: ObjectClass) -> ObjectClass:
+        """The class as the filter sees it: unchanged with ego poses; without them a ``static``
+        class moves with ``constant_velocity`` (relative to a moving camera) and the camera's
+        motion noise is added to the process noise (see :class:`BackendConfig`)."""
+        if self.ego is not None:
+            return obj
+        out = self._filter_classes.get(obj.name)
+        if out is None:
+            cfg = self.config
+            noise = dataclasses.replace(
+                obj.noise,
+                accel_std=math.hypot(obj.noise.accel_std, cfg.camera_accel_std),
+                ang_accel_std=math.hypot(obj.noise.ang_accel_std, cfg.camera_ang_accel_std),
+                init_vel_std=math.hypot(obj.noise.init_vel_std, cfg.camera_vel_std),
+                init_angvel_std=math.hypot(obj.noise.init_angvel_std, cfg.camera_angvel_std),
+            )
+            dyn = "constant_velocity" if obj.dynamics == "static" else obj.dynamics
+            out = dataclasses.replace(obj, noise=noise, dynamics=dyn)
+            self._filter_classes[obj.name] = out
+        return out
+
     def _from_box(self, obj: ObjectClass, box: np.ndarray) -> PoseUKF:
         return PoseUKF.from_box(
-            obj, self.camera, box, config=self.config.ukf, dynamics=self._dynamics_model()
+            self.filter_class(obj), self.camera, box, config=self.config.ukf,
+            dynamics=self._dynamics_model(),
         )
 
     def _from_pose(self, obj: ObjectClass, p: np.ndarray, q: np.ndarray) -> PoseUKF:
         return PoseUKF.from_pose(
-            obj, self.camera, p, q, config=self.config.ukf, dynamics=self._dynamics_model()
+            self.filter_class(obj), self.camera, p, q, config=self.config.ukf,
+            dynamics=self._dynamics_model(),
         )
+
+    def _camera_pose(self, timestamp: float) -> tuple[np.ndarray, np.ndarray] | None:
+        return None if self.ego is None else camera_pose_at(self.ego, timestamp)
+
+    def _upright(self, tr: _Track, cam_now: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """Apply the upright prior of :class:`BackendConfig` to ``tr``'s filter."""
+        std = self.config.upright_std
+        if tr.ukf is None or tr.obj.up_axis is None or not math.isfinite(std):
+            return
+        if cam_now is None:
+            if not self.config.level_camera:
+                return
+            g = np.array([0.0, -1.0, 0.0])
+        else:
+            g = cam_now[0].T @ np.asarray(self.config.world_up, dtype=np.float64)
+        tr.ukf.update_upright(g, std)
+
+    @staticmethod
+    def _to_frame(
+        tr: _Track, cam_now: tuple[np.ndarray, np.ndarray] | None
+    ) -> None:
+        """Re-express ``tr``'s filter in the camera frame ``cam_now`` (ego motion)."""
+        if cam_now is None or tr.ukf is None:
+            return
+        if tr.cam is not None:
+            R_old, p_old = tr.cam
+            R_now, p_now = cam_now
+            tr.ukf.transform_frame(R_now.T @ R_old, R_now.T @ (p_old - p_now))
+        tr.cam = cam_now
 
     # ---------------------------------------------------------------- stepping
     def _log_gate(
@@ -390,7 +528,9 @@ class BoxBackend:
             ukf = self._from_pose(
                 obj, np.asarray(self._init.position[i], float), np.asarray(self._init.quat_xyzw[i])
             )
-            self._tracks[oid] = _Track(oid, obj, ukf, timestamp, timestamp)
+            self._tracks[oid] = _Track(
+                oid, obj, ukf, timestamp, timestamp, cam=self._camera_pose(timestamp)
+            )
 
     def step(
         self, frame: int, timestamp: float, measurements: Iterable[Measurement] = ()
@@ -404,6 +544,7 @@ class BoxBackend:
         self._last_frame = frame
         t_frame = time.perf_counter()
         self._start_from_init(frame, timestamp)
+        cam_now = self._camera_pose(timestamp)
         by_oid: dict[int, Measurement] = {}
         for m in measurements:
             if m.object_id in by_oid:
@@ -420,7 +561,7 @@ class BoxBackend:
             t0 = time.perf_counter()
             ukf = self._from_box(obj, np.asarray(m.box, float))
             self._step_times.append(time.perf_counter() - t0)
-            self._tracks[oid] = _Track(oid, obj, ukf, timestamp, timestamp)
+            self._tracks[oid] = _Track(oid, obj, ukf, timestamp, timestamp, cam=cam_now)
             self._log_gate(frame, oid, OUTCOME_INITIALISED, np.nan)
             box_started.add(oid)
         estimates: list[ObjectEstimate] = []
@@ -441,6 +582,7 @@ class BoxBackend:
                 if meas is not None and self.config.reacquire:
                     tr.ukf = self._from_box(tr.obj, np.asarray(meas.box, float))
                     tr.t_filter = tr.t_accepted = timestamp
+                    tr.cam = cam_now
                     outcome, status = OUTCOME_REINITIALISED, STATUS_TRACKING
                     self._step_times.append(time.perf_counter() - t0)
                 else:
@@ -452,6 +594,8 @@ class BoxBackend:
                 if dt > 0:
                     tr.ukf.predict(dt)
                     tr.t_filter = timestamp
+                self._to_frame(tr, cam_now)
+                self._upright(tr, cam_now)
                 if meas is not None:
                     res = tr.ukf.update(np.asarray(meas.box, float))
                     outcome = res.status.value
@@ -469,6 +613,7 @@ class BoxBackend:
                         tr.rejections = 0
                         tr.ukf = self._from_box(tr.obj, np.asarray(meas.box, float))
                         tr.t_filter = tr.t_accepted = timestamp
+                        tr.cam = cam_now
                         status = STATUS_TRACKING
                 if tr.ukf is not None and not np.all(np.isfinite(tr.ukf.position)):
                     tr.ukf = None  # numerically broken: report lost, re-acquire from a box
@@ -589,6 +734,12 @@ def _resolve_init(sequence: Sequence, config: BackendConfig) -> PoseTable | None
 def make_backend(sequence: Sequence, config: BackendConfig = BackendConfig()) -> BoxBackend:
     """A :class:`BoxBackend` for ``sequence`` (its camera, classes and, per config, init.csv)."""
     return BoxBackend(sequence.camera, sequence.classes, config, _resolve_init(sequence, config))
+
+
+def sequence_ego_poses(sequence: Sequence) -> Path | None:
+    """``SEQ/camera_poses.txt`` when the sequence has one (for ``BackendConfig(ego_poses=...)``)."""
+    p = Path(sequence.root) / "camera_poses.txt"
+    return p if p.is_file() else None
 
 
 def iter_frames(
