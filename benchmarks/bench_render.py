@@ -51,19 +51,25 @@ def main() -> None:
                         height=args.height, n_objects=n_obj)
         sc = make_scenario(cfg)
         best = min(_renderer_only(sc, args.frames, aa) for _ in range(args.repeat))
-        with tempfile.TemporaryDirectory() as tmp:
-            seq_best = float("inf")
-            for _ in range(args.repeat):
-                t0 = time.perf_counter()
-                render_sequence(sc, Path(tmp) / "seq", RenderConfig(antialias=aa))
-                seq_best = min(seq_best, (time.perf_counter() - t0) / args.frames)
+        writer = {}
+        for fmt in ("png", "jpg"):
+            with tempfile.TemporaryDirectory() as tmp:
+                seq_best = float("inf")
+                for _ in range(args.repeat):
+                    t0 = time.perf_counter()
+                    render_sequence(sc, Path(tmp) / "seq",
+                                    RenderConfig(antialias=aa, image_format=fmt))
+                    seq_best = min(seq_best, (time.perf_counter() - t0) / args.frames)
+            writer[fmt] = seq_best
         label = f"{name}, {n_obj} object(s), antialias {'on' if aa else 'off'}"
-        rows.append((label, best, seq_best))
+        rows.append((label, best, writer["png"], writer["jpg"]))
     print(f"| scene ({args.width}x{args.height}, {args.frames} frames) | renderer ms/frame "
-          "| renderer frames/s | sequence writer ms/frame | writer frames/s |")
+          "| renderer frames/s | writer, png: ms/frame (frames/s) | writer, jpg: ms/frame "
+          "(frames/s) |")
     print("|---|---|---|---|---|")
-    for label, r, s in rows:
-        print(f"| {label} | {1e3 * r:.1f} | {1 / r:.1f} | {1e3 * s:.1f} | {1 / s:.1f} |")
+    for label, r, sp, sj in rows:
+        print(f"| {label} | {1e3 * r:.1f} | {1 / r:.1f} | {1e3 * sp:.1f} ({1 / sp:.1f}) "
+              f"| {1e3 * sj:.1f} ({1 / sj:.1f}) |")
 
 
 if __name__ == "__main__":

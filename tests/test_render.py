@@ -249,6 +249,27 @@ def test_render_sequence_summary(tmp_path: Path) -> None:
     assert len(list((tmp_path / "images").iterdir())) == 4
 
 
+def test_jpeg_images_match_png_and_load(tmp_path: Path) -> None:
+    from raptor.io import load_sequence
+    from raptor.sim.render import write_rendered_sequence
+
+    scene = SceneConfig(texture_size=64)
+    write_rendered_sequence(_small_sim("drone", frames=3), tmp_path / "png",
+                            RenderConfig(scene=scene))
+    write_rendered_sequence(_small_sim("drone", frames=3), tmp_path / "jpg",
+                            RenderConfig(scene=scene, image_format="jpg", jpeg_quality=95))
+    seq = load_sequence(tmp_path / "jpg", require_images=True)
+    assert seq.image_paths is not None
+    assert [p.suffix for p in seq.image_paths] == [".jpg"] * 3
+    a = cv2.imread(str(tmp_path / "png" / "images" / "000001.png")).astype(float)
+    b = cv2.imread(str(seq.image_paths[1])).astype(float)
+    assert np.mean(np.abs(a - b)) < 3.0  # same render, only JPEG loss
+    assert ((tmp_path / "png" / "gt_boxes.csv").read_bytes()
+            == (tmp_path / "jpg" / "gt_boxes.csv").read_bytes())
+    with pytest.raises(ValueError, match="image_format"):
+        RenderConfig(image_format="bmp")
+
+
 def test_yolo_dataset(tmp_path: Path) -> None:
     import yaml
 

@@ -114,6 +114,8 @@ def add_render_arguments(parser: argparse.ArgumentParser) -> None:
                    help="Gaussian sensor noise std in 8-bit levels, plus shot noise (default 0)")
     g.add_argument("--masks", action="store_true",
                    help="with --render: write masks/<frame>_<object_id>.png")
+    g.add_argument("--image-format", choices=("png", "jpg"), default="png",
+                   help="with --render: image files, lossless png (default) or faster jpg")
 
 
 def run_render(args: argparse.Namespace) -> int:
@@ -136,7 +138,7 @@ def run_render(args: argparse.Namespace) -> int:
 
     try:
         config = RenderConfig(motion_blur=args.motion_blur, sensor_noise=args.sensor_noise,
-                              masks=args.masks)
+                              masks=args.masks, image_format=args.image_format)
     except ValueError as exc:
         raise InputError(str(exc)) from exc
     summary = write_rendered_sequence(

@@ -118,6 +118,9 @@ class RenderConfig:
             noise of ``sqrt(sensor_noise * value / 16)`` is added on top (0: none).
         masks: also write masks/<frame>_<object_id>.png (visible silhouettes).
         png_compression: cv2 PNG compression level 0..9 for images.
+        image_format: ``"png"`` (lossless, the default) or ``"jpg"`` (quality ``jpeg_quality``;
+            several times faster to write, for long sequences and detector datasets).
+        jpeg_quality: JPEG quality 0..100 when ``image_format == "jpg"``.
         antialias: 4x multisampled colour pass (smoother edges, slower on a CPU rasteriser).
         scene: the static scene options.
     """
@@ -127,6 +130,8 @@ class RenderConfig:
     sensor_noise: float = 0.0
     masks: bool = False
     png_compression: int = 1
+    image_format: str = "png"
+    jpeg_quality: int = 95
     antialias: bool = True
     scene: SceneConfig = field(default_factory=SceneConfig)
 
@@ -137,6 +142,8 @@ class RenderConfig:
             raise ValueError(f"shutter must be in (0, 1], got {self.shutter}")
         if self.sensor_noise < 0.0:
             raise ValueError(f"sensor_noise must be >= 0, got {self.sensor_noise}")
+        if self.image_format not in ("png", "jpg"):
+            raise ValueError(f"image_format must be 'png' or 'jpg', got {self.image_format!r}")
 
 
 @dataclass(frozen=True)
@@ -659,9 +666,9 @@ def render_sequence(
 ) -> RenderSummary:
     """Render every frame of ``scenario`` into the sequence directory ``out``.
 
-    Writes images/000000.png ..., gt_boxes.csv (:data:`GT_BOX_COLUMNS`; one row per frame and
-    object that is at least partly visible) and, with ``config.masks``, masks/<frame>_<id>.png.
-    The other sequence files (camera.yaml, gt.csv, ...) are written by
+    Writes images/000000.png (or .jpg) ..., gt_boxes.csv (:data:`GT_BOX_COLUMNS`; one row per
+    frame and object that is at least partly visible) and, with ``config.masks``,
+    masks/<frame>_<id>.png. The other sequence files (camera.yaml, gt.csv, ...) are written by
     :func:`write_rendered_sequence`. Deterministic for the scenario's seed.
     """
     out = Path(out)
@@ -697,6 +704,8 @@ def render_sequence(
     if progress is not None:
         frames = progress(range(m), m)
     png = [cv2.IMWRITE_PNG_COMPRESSION, int(config.png_compression)]
+    ext = config.image_format
+    img_params = png if ext == "png" else [cv2.IMWRITE_JPEG_QUALITY, int(config.jpeg_quality)]
     # PNG encoding (cv2 releases the GIL) runs in a writer thread, overlapping the rendering
     pending: deque[Future[bool]] = deque()
 
@@ -713,7 +722,8 @@ def render_sequence(
                 blur_poses=_blur_poses(scenario, f, config.motion_blur, config.shutter),
                 gain=static.gains[f], noise_std=config.sensor_noise, rng=rng,
             )
-            write_png(img_dir / f"{f:06d}.png", np.ascontiguousarray(fr.image[..., ::-1]), png)
+            write_png(img_dir / f"{f:06d}.{ext}", np.ascontiguousarray(fr.image[..., ::-1]),
+                      img_params)
             for i, o in enumerate(scenario.objects):
                 sb = silhouette_boxes(fr.masks[i]) if fr.visible[i] > 0 else None
                 if sb is None:
