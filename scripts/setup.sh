@@ -42,7 +42,7 @@ if [ ! -x .venv/bin/python ]; then
 fi
 
 # 3. Packages, keyed on the content of pyproject.toml.
-EXTRAS="render,ros,dev"
+EXTRAS="render,ros,train,dev"
 stamp=".venv/.raptor-setup-$(cat pyproject.toml scripts/setup.sh | sha256sum | cut -c1-16)"
 if [ ! -f "$stamp" ]; then
     log "installing raptor[$EXTRAS] into .venv (first run takes a minute)"

@@ -1,0 +1,79 @@
+"""``raptor train-detector DATA --out model.onnx [--epochs E --imgsz S --batch B ...]``.
+
+Trains raptor's compact detector on a YOLO-format dataset (needs the ``train`` extra: torch),
+printing the losses and the validation mAP@0.5 per epoch, and exports the best epoch to ONNX.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "train-detector",
+        help="train the built-in 2D detector on a YOLO dataset (train extra)",
+        description=(
+            "Train raptor's anchor-free detector on DATA (a folder with data.yaml, "
+            "images/{train,val}, labels/{train,val}) with torch on the CPU and export it to "
+            "ONNX (YOLOv8 output layout, class names in the metadata)."
+        ),
+    )
+    parser.add_argument("data", type=Path, metavar="DATA", help="dataset folder or data.yaml")
+    parser.add_argument("--out", type=Path, required=True, metavar="model.onnx")
+    parser.add_argument("--epochs", type=int, default=30)
+    parser.add_argument("--imgsz", type=int, default=320, help="square input side (px)")
+    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--lr", type=float, default=3e-3, help="peak learning rate")
+    parser.add_argument("--width", type=int, default=16, help="network channel base")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=None, help="torch threads")
+    parser.add_argument("--max-images", type=int, default=None,
+                        help="use at most this many training images")
+    parser.add_argument("--no-augment", action="store_true", help="disable augmentation")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from raptor.frontend.detect.train import EpochStats, TrainConfig, train_detector
+
+    config = TrainConfig(
+        data=args.data,
+        out=args.out,
+        epochs=args.epochs,
+        batch=args.batch,
+        imgsz=args.imgsz,
+        lr=args.lr,
+        width=args.width,
+        augment=not args.no_augment,
+        seed=args.seed,
+        threads=args.threads,
+        max_train_images=args.max_images,
+    )
+    tty = sys.stderr.isatty()
+
+    def on_batch(i: int, n: int, loss: float) -> None:
+        if tty:
+            print(f"\r  batch {i}/{n} loss {loss:.3f}", end="", file=sys.stderr, flush=True)
+        elif i % max(1, n // 4) == 0 and i < n:  # logs: a few lines per epoch
+            print(f"  batch {i}/{n} loss {loss:.3f}", file=sys.stderr, flush=True)
+
+    def on_epoch(s: EpochStats) -> None:
+        if tty:
+            print("\r" + " " * 40 + "\r", end="", file=sys.stderr)
+        per_class = " ".join(f"{k}={v:.3f}" for k, v in s.val_ap50.items())
+        print(
+            f"epoch {s.epoch}/{config.epochs}  loss {s.loss:.3f} (box {s.box_loss:.3f} "
+            f"cls {s.cls_loss:.3f})  val mAP@0.5 {s.val_map50:.3f}  [{per_class}]  "
+            f"lr {s.lr:.2e}  {s.seconds:.1f}s",
+            flush=True,
+        )
+
+    result = train_detector(config, on_epoch=on_epoch, on_batch=on_batch)
+    print(
+        f"exported epoch {result.best_epoch} (val mAP@0.5 {result.best_map50:.3f}) -> "
+        f"{result.out}  [{result.seconds:.0f}s]"
+    )
+    return 0

@@ -1,0 +1,121 @@
+"""Letterboxing, IoU, NMS and coordinate conventions of the detector front-end."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from raptor.frontend.detect.boxops import (
+    batched_nms,
+    box_iou,
+    cxcywh_to_xyxy,
+    edges_to_inclusive,
+    inclusive_to_edges,
+    letterbox,
+    nms,
+    unletterbox_xyxy,
+)
+
+
+def test_letterbox_640x480_to_320_hand_values() -> None:
+    img = np.full((480, 640, 3), 200, np.uint8)
+    out, info = letterbox(img, (320, 320))
+    assert out.shape == (320, 320, 3)
+    # r = 0.5 -> 320 x 240, 40 px grey bands top and bottom
+    assert (info.scale_x, info.scale_y, info.pad_left, info.pad_top) == (0.5, 0.5, 0, 40)
+    assert np.all(out[:40] == 114) and np.all(out[280:] == 114)
+    assert np.all(out[40:280] == 200)
+
+
+def test_letterbox_odd_padding_hand_values() -> None:
+    # 100 x 51 into 64: r = 0.64, resized 64 x round(32.64) = 33, dh = 15.5 -> top 15, bottom 16
+    img = np.zeros((51, 100, 3), np.uint8)
+    out, info = letterbox(img, (64, 64))
+    assert out.shape == (64, 64, 3)
+    assert info.pad_top == 15 and info.pad_left == 0
+    assert info.scale_x == pytest.approx(0.64) and info.scale_y == pytest.approx(33 / 51)
+    assert np.all(out[:15] == 114) and np.all(out[48:] == 114) and np.all(out[15:48] == 0)
+
+
+def test_letterbox_portrait_pads_left_right() -> None:
+    img = np.zeros((400, 200, 3), np.uint8)
+    out, info = letterbox(img, (320, 320))
+    # r = 0.8 -> 160 x 320, 80 px either side
+    assert (info.pad_left, info.pad_top) == (80, 0)
+    assert np.all(out[:, :80] == 114) and np.all(out[:, 240:] == 114)
+
+
+def test_unletterbox_hand_computed() -> None:
+    _, info = letterbox(np.zeros((480, 640, 3), np.uint8), (320, 320))
+    # box in the network input [10, 50, 110, 150] -> source [(10-0)/0.5, (50-40)/0.5, ...]
+    got = unletterbox_xyxy(np.array([[10.0, 50.0, 110.0, 150.0]]), info)
+    np.testing.assert_allclose(got, [[20.0, 20.0, 220.0, 220.0]])
+
+
+def test_letterbox_maps_a_drawn_box_back_to_itself() -> None:
+    # a white rectangle covering pixels 100..299 x 50..149 (inclusive) in a 640 x 360 image
+    img = np.zeros((360, 640, 3), np.uint8)
+    img[50:150, 100:300] = 255
+    out, info = letterbox(img, (256, 256))
+    ys, xs = np.nonzero(out[..., 0] > 127)
+    edges = np.array([[xs.min(), ys.min(), xs.max() + 1, ys.max() + 1]], float)
+    back = edges_to_inclusive(unletterbox_xyxy(edges, info), 640, 360)
+    np.testing.assert_allclose(back, [[100, 50, 299, 149]], atol=2.6)
+
+
+def test_inclusive_edge_round_trip_and_clipping() -> None:
+    b = np.array([[10.0, 20.0, 30.0, 40.0]])
+    np.testing.assert_allclose(inclusive_to_edges(b), [[10, 20, 31, 41]])
+    np.testing.assert_allclose(edges_to_inclusive(inclusive_to_edges(b), 100, 100), b)
+    clipped = edges_to_inclusive(np.array([[-5.0, -3.0, 700.0, 500.0]]), 640, 480)
+    np.testing.assert_allclose(clipped, [[0, 0, 639, 479]])
+    np.testing.assert_allclose(cxcywh_to_xyxy(np.array([5.0, 6.0, 4.0, 2.0])), [3, 5, 7, 7])
+
+
+def test_box_iou_hand_values() -> None:
+    a = np.array([[0.0, 0.0, 10.0, 10.0]])
+    b = np.array([[5.0, 0.0, 15.0, 10.0], [20.0, 20.0, 30.0, 30.0], [0.0, 0.0, 10.0, 10.0]])
+    np.testing.assert_allclose(box_iou(a, b), [[50 / 150, 0.0, 1.0]])
+    # inclusive pixels: [0..9] and [5..14] -> 10 x 10 boxes overlapping 5 columns
+    ai = np.array([[0.0, 0.0, 9.0, 9.0]])
+    bi = np.array([[5.0, 0.0, 14.0, 9.0]])
+    np.testing.assert_allclose(box_iou(ai, bi, inclusive=True), [[50 / 150]])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_nms_matches_opencv(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = 200
+    xy = rng.uniform(0, 300, (n, 2))
+    wh = rng.uniform(10, 80, (n, 2))
+    boxes = np.concatenate([xy, xy + wh], axis=1)
+    scores = rng.permutation(n) / n + 0.001  # distinct
+    for thr in (0.3, 0.5, 0.7):
+        keep = nms(boxes, scores, thr)
+        ref = cv2.dnn.NMSBoxes(
+            np.concatenate([xy, wh], axis=1).tolist(),
+            scores.tolist(), 0.0, thr,
+        )
+        ref = np.asarray(ref).reshape(-1)
+        assert sorted(keep.tolist()) == sorted(ref.tolist())
+        # decreasing score order, and no two kept boxes overlap beyond the threshold
+        assert np.all(np.diff(scores[keep]) < 0)
+        iou = box_iou(boxes[keep], boxes[keep])
+        np.fill_diagonal(iou, 0)
+        assert iou.max() <= thr
+
+
+def test_nms_hand_case() -> None:
+    boxes = np.array([[0, 0, 10, 10], [1, 1, 11, 11], [20, 20, 30, 30], [0, 0, 10, 10.5]], float)
+    scores = np.array([0.9, 0.8, 0.7, 0.95])
+    assert nms(boxes, scores, 0.5).tolist() == [3, 2]
+
+
+def test_batched_nms_keeps_overlapping_boxes_of_other_classes() -> None:
+    boxes = np.array([[0, 0, 10, 10], [0, 0, 10, 10], [1, 0, 10, 10], [100, 100, 110, 110]], float)
+    scores = np.array([0.9, 0.8, 0.7, 0.6])
+    classes = np.array([0, 1, 0, 0])
+    assert batched_nms(boxes, scores, classes, 0.5).tolist() == [0, 1, 3]
+    assert nms(boxes, scores, 0.5).tolist() == [0, 3]
+    assert batched_nms(np.zeros((0, 4)), np.zeros(0), np.zeros(0), 0.5).shape == (0,)
