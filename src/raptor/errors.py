@@ -1,7 +1,8 @@
 """Error types raised at raptor's public boundary.
 
-Every problem with user input is reported as an :class:`InputError` that names the file, the line
-(1-based, when the problem is on a line) and what is wrong. The CLI prints these without a traceback.
+Every problem with user input is reported as an :class:`InputError` that names the file, the
+line (1-based, when the problem is on a line) and what is wrong. The CLI prints these without a
+traceback.
 """
 
 from __future__ import annotations

@@ -2,10 +2,10 @@
 
 Each subcommand lives in its own module in this package and exposes two functions::
 
-    def add_parser(subparsers: argparse._SubParsersAction) -> None   # registers the subcommand
-                                                                    # and calls set_defaults(run=run)
-    def run(args: argparse.Namespace) -> int                        # converts args to typed config,
-                                                                    # calls the library, prints
+    def add_parser(subparsers: argparse._SubParsersAction) -> None
+        # registers the subcommand and calls parser.set_defaults(run=run)
+    def run(args: argparse.Namespace) -> int
+        # converts args to typed config, calls the library, prints
 
 The CLI never passes the namespace into the library. :class:`raptor.errors.RaptorError` raised by
 the library is printed as ``raptor: error: <message>`` with exit code 2, without a traceback.
@@ -60,10 +60,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     import logging
 
-    logging.basicConfig(
-        level=logging.DEBUG if args.verbose >= 2 else logging.INFO if args.verbose else logging.WARNING,
-        format="%(levelname)s %(name)s: %(message)s",
-    )
+    level = logging.WARNING
+    if args.verbose:
+        level = logging.DEBUG if args.verbose >= 2 else logging.INFO
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     try:
         rc: int = args.run(args)
     except RaptorError as exc:

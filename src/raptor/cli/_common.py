@@ -10,7 +10,9 @@ from typing import TypeVar
 T = TypeVar("T")
 
 
-def progress(items: Iterable[T], total: int | None, label: str, min_total: int = 200) -> Iterator[T]:
+def progress(
+    items: Iterable[T], total: int | None, label: str, min_total: int = 200
+) -> Iterator[T]:
     """Yield ``items`` while drawing a one-line progress bar on stderr when the run is long.
 
     The bar is drawn only when ``total >= min_total`` and stderr is a terminal or CI log.
