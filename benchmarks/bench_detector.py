@@ -7,7 +7,8 @@ Accuracy: renders ``--count`` images of new random scenes (``raptor.sim.dataset`
 ``--seed``, which the training script never uses: it renders with seed 0) and scores the model
 with :func:`raptor.frontend.detect.metrics.evaluate_detections` (VOC all-point AP at IoU 0.5,
 confidence threshold 0.01). Speed: frames/s of ``Detector.detect`` (letterbox + onnxruntime +
-decoding + NMS) on a 640 x 480 rendered frame at 320 and 640 px input. Prints markdown tables.
+decoding + NMS) on a 640 x 480 rendered frame at 320, 416 and 640 px input. Prints markdown
+tables.
 """
 
 from __future__ import annotations
@@ -97,7 +98,7 @@ def main() -> None:
               f"{args.threads} threads\n")
         print("| input | frames/s (median of 60) | ms/frame |")
         print("|---|---|---|")
-        for size in (320, 640):
+        for size in (320, 416, 640):
             fps = speed(args.model, frame, size, args.threads)
             print(f"| {size} px | {fps:.1f} | {1000.0 / fps:.1f} |")
 

@@ -125,9 +125,9 @@ def test_assignment_gives_every_box_positives_and_prefers_small_boxes() -> None:
     net = RaptorDetNet(2, width=4)
     feats = net(torch.zeros(1, 3, 128, 128))
     anchors, strides, levels = make_anchors(feats)
-    assert anchors.shape == (16 * 16 + 8 * 8 + 4 * 4, 2)
-    assert anchors[0].tolist() == [4.0, 4.0] and strides[-1] == 32
-    gt = torch.tensor([[[10.0, 10.0, 14.0, 13.0],     # tiny (4 x 3 px): still gets an anchor
+    assert anchors.shape == (32 * 32 + 16 * 16 + 8 * 8 + 4 * 4, 2)
+    assert anchors[0].tolist() == [2.0, 2.0] and strides[0] == 4 and strides[-1] == 32
+    gt = torch.tensor([[[9.0, 9.0, 13.0, 12.0],       # tiny (4 x 3 px): still gets an anchor
                         [20.0, 20.0, 120.0, 120.0],   # large
                         [40.0, 40.0, 60.0, 60.0],     # small box inside the large one
                         [0.0, 0.0, 0.0, 0.0]]])       # padding row
@@ -138,5 +138,32 @@ def test_assignment_gives_every_box_positives_and_prefers_small_boxes() -> None:
     # an anchor at (52, 52) (stride 8) lies in both the large and the small box: the small wins
     k = int(torch.nonzero((anchors == torch.tensor([52.0, 52.0])).all(1) & (strides == 8))[0])
     assert fg[0, k] and idx[0, k] == 2
-    # the tiny box is learnt at stride 8
-    assert set(strides[fg[0] & (idx[0] == 0)].tolist()) == {8.0}
+    # the tiny box is learnt at stride 4, the large one not there
+    assert set(strides[fg[0] & (idx[0] == 0)].tolist()) == {4.0}
+    assert 4.0 not in set(strides[fg[0] & (idx[0] == 1)].tolist())
+
+
+def test_sampling_weights_favour_images_with_small_boxes() -> None:
+    from raptor.frontend.detect.train.trainer import sampling_weights
+
+    boxes = [np.array([[0.0, 0.0, 10.0, 5.0]]),              # small (10 px)
+             np.array([[0.0, 0.0, 100.0, 80.0]]),            # large
+             np.zeros((0, 4)),                               # background
+             np.array([[0.0, 0.0, 90.0, 90.0], [5.0, 5.0, 20.0, 12.0]])]  # large + small
+    p = sampling_weights(boxes, 24.0, 3.0)
+    assert np.allclose(p, np.array([3.0, 1.0, 1.0, 3.0]) / 8.0)
+    assert np.allclose(sampling_weights(boxes, 24.0, 1.0), 0.25)
+
+
+def test_coarse_only_model_keeps_the_three_level_layout() -> None:
+    from raptor.frontend.detect.train.model import ExportModel, RaptorDetNet, make_anchors
+
+    net = RaptorDetNet(3, width=4, fine_level=False).eval()
+    feats = net(torch.zeros(1, 3, 64, 96))
+    anchors, strides, _ = make_anchors(feats)
+    assert anchors.shape == (8 * 12 + 4 * 6 + 2 * 3, 2)
+    assert strides[0] == 8 and anchors[0].tolist() == [4.0, 4.0]
+    out = ExportModel(net)(torch.zeros(1, 3, 64, 96))
+    assert out.shape == (1, 4 + 3, 8 * 12 + 4 * 6 + 2 * 3)
+    fine = ExportModel(RaptorDetNet(3, width=4).eval())(torch.zeros(1, 3, 64, 96))
+    assert fine.shape == (1, 4 + 3, 16 * 24 + 8 * 12 + 4 * 6 + 2 * 3)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 import warnings
 from pathlib import Path
 
@@ -382,17 +381,18 @@ def test_write_sequence_round_trip(tiny_sequence, tmp_path: Path) -> None:  # ty
         assert (out / name).read_bytes() == (out2 / name).read_bytes(), name
 
 
-def test_read_100k_boxes_is_fast(tmp_path: Path) -> None:
+def test_read_100k_boxes_round_trip(tmp_path: Path) -> None:
+    # Speed is measured in benchmarks/bench_io.py; this checks a large file reads back exactly.
     rng = np.random.default_rng(7)
     boxes = _random_boxes(rng, 100_000, n_frames=20_000)
     path = tmp_path / "boxes.csv"
     write_boxes(path, boxes)
     frames = FrameTable.from_timestamps(np.arange(20_000) / 30.0)
-    t0 = time.perf_counter()
     back = read_boxes(path, frames=frames, classes=["mug", "can"])
-    elapsed = time.perf_counter() - t0
     assert len(back) == 100_000
-    assert elapsed < 3.0, elapsed  # about 0.3 s on the 2-core dev VM
+    np.testing.assert_array_equal(back.frame, boxes.frame)
+    np.testing.assert_array_equal(back.object_id, boxes.object_id)
+    np.testing.assert_allclose(back.box, boxes.box, rtol=1e-9, atol=1e-9)
 
 
 def test_format_md_examples_are_valid(tmp_path: Path) -> None:

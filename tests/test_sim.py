@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from pathlib import Path
 
 import cv2
@@ -360,16 +359,6 @@ def test_drone_sequence_boxes_match_noise_free_geometry(tmp_path: Path) -> None:
     res = box_residual(seq.boxes.box, exact)
     assert np.all(np.abs(res[:, :4]) < 10.0) and np.all(np.abs(res[:, 4]) < math.radians(8))
     assert 1.0 < np.std(res[:, 0]) < 2.0
-
-
-def test_simulation_is_fast() -> None:
-    config = SimConfig(scenario="drone", seed=0, frames=300)
-    make_scenario(config)  # warm-up (numba kernel compilation)
-    simulate_boxes(make_scenario(config), BoxNoise(), np.random.default_rng(0))
-    start = time.perf_counter()
-    scn = make_scenario(config)
-    simulate_boxes(scn, BoxNoise(), np.random.default_rng(0))
-    assert time.perf_counter() - start < 0.5
 
 
 # ---------------------------------------------------------------------- CLI

@@ -33,6 +33,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--max-images", type=int, default=None,
                         help="use at most this many training images")
     parser.add_argument("--no-augment", action="store_true", help="disable augmentation")
+    parser.add_argument("--no-fine-level", action="store_true",
+                        help="no stride-4 output level (strides 8, 16, 32 only)")
+    parser.add_argument("--small-weight", type=float, default=3.0, metavar="W",
+                        help="draw images with a small box (< --small-px at the input) W times "
+                             "as often (1 = uniform epochs; default 3)")
+    parser.add_argument("--small-px", type=float, default=24.0, metavar="PX",
+                        help="longer box side (input px) under which a box counts as small")
     parser.set_defaults(run=run)
 
 
@@ -51,6 +58,9 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         threads=args.threads,
         max_train_images=args.max_images,
+        fine_level=not args.no_fine_level,
+        small_weight=args.small_weight,
+        small_box_px=args.small_px,
     )
     tty = sys.stderr.isatty()
 

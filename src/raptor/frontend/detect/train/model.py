@@ -1,7 +1,8 @@
 """raptor's compact anchor-free detector (torch).
 
 Architecture: a plain strided CNN backbone (Conv-BN-SiLU, strides 2..32), a light FPN
-(top-down, 1x1 laterals + 3x3 fusion) and one head shared by the stride-8, -16 and -32 levels.
+(top-down, 1x1 laterals + 3x3 fusion) and one head shared by the stride-4, -8, -16 and -32
+levels (the stride-4 level serves objects under ~16 px at the network input, e.g. distant drones).
 Each anchor point (cell centre) predicts the distances ``ltrb`` from itself to the box sides
 (softplus, in units of the level's stride) and ``C`` class logits.
 
@@ -23,12 +24,17 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["STRIDES", "ExportModel", "RaptorDetNet", "detection_loss", "make_anchors"]
+__all__ = [
+    "STRIDES", "ExportModel", "RaptorDetNet", "detection_loss", "level_strides", "make_anchors"
+]
 
-#: Strides of the detection levels.
-STRIDES: tuple[int, ...] = (8, 16, 32)
-#: Per-level range of max(l, t, r, b) (pixels) that the level is responsible for.
-_SCALE_RANGES: tuple[tuple[float, float], ...] = ((0.0, 48.0), (24.0, 112.0), (72.0, 1e9))
+#: Strides of the detection levels (a model built with ``fine_level=False`` has the last three).
+STRIDES: tuple[int, ...] = (4, 8, 16, 32)
+#: Per-level range of max(l, t, r, b) (pixels) that the level is responsible for (the finest
+#: level of a model also takes every box below its range).
+_SCALE_RANGES: tuple[tuple[float, float], ...] = (
+    (0.0, 16.0), (8.0, 48.0), (24.0, 112.0), (72.0, 1e9)
+)
 
 
 class ConvBN(nn.Sequential):
@@ -46,14 +52,16 @@ class RaptorDetNet(nn.Module):
 
     Args:
         n_classes: number of classes.
+        fine_level: with the stride-4 level (False: strides 8, 16, 32 only).
         width: channel base; backbone stages use ``width x (1, 2, 4, 6, 8)`` channels, the
             FPN and the shared head ``3 x width``.
     """
 
-    def __init__(self, n_classes: int, width: int = 16):
+    def __init__(self, n_classes: int, width: int = 16, fine_level: bool = True):
         super().__init__()
         w = width
         self.n_classes = n_classes
+        self.fine_level = fine_level
         self.stem = nn.Sequential(ConvBN(3, w, 2), ConvBN(w, 2 * w, 2))
         self.s8 = nn.Sequential(ConvBN(2 * w, 4 * w, 2), ConvBN(4 * w, 4 * w))
         self.s16 = nn.Sequential(ConvBN(4 * w, 6 * w, 2), ConvBN(6 * w, 6 * w))
@@ -61,6 +69,7 @@ class RaptorDetNet(nn.Module):
             ConvBN(6 * w, 8 * w, 2), ConvBN(8 * w, 8 * w), ConvBN(8 * w, 8 * w)
         )
         c = 3 * w
+        self.lat4 = ConvBN(2 * w, c, k=1) if fine_level else None
         self.lat8 = ConvBN(4 * w, c, k=1)
         self.lat16 = ConvBN(6 * w, c, k=1)
         self.lat32 = ConvBN(8 * w, c, k=1)
@@ -74,26 +83,37 @@ class RaptorDetNet(nn.Module):
             self.box_out.bias.fill_(1.0)  # type: ignore[union-attr]
 
     def forward(self, x: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        c8 = self.s8(self.stem(x))
+        c4 = self.stem(x)
+        c8 = self.s8(c4)
         c16 = self.s16(c8)
         c32 = self.s32(c16)
         p32 = self.lat32(c32)
         p16 = self.fuse16(self.lat16(c16) + F.interpolate(p32, size=c16.shape[2:], mode="nearest"))
         p8 = self.fuse8(self.lat8(c8) + F.interpolate(p16, size=c8.shape[2:], mode="nearest"))
+        levels = [p8, p16, p32]
+        if self.lat4 is not None:
+            levels.insert(0, self.lat4(c4) + F.interpolate(p8, size=c4.shape[2:], mode="nearest"))
         out = []
-        for p in (p8, p16, p32):
+        for p in levels:
             h = self.head(p)
             out.append((self.box_out(h), self.cls_out(h)))
         return out
+
+
+def level_strides(feats: list[tuple[torch.Tensor, torch.Tensor]]) -> tuple[int, ...]:
+    """Strides of a model's output levels: the last ``len(feats)`` of :data:`STRIDES`."""
+    return STRIDES[len(STRIDES) - len(feats):]
 
 
 def make_anchors(
     feats: list[tuple[torch.Tensor, torch.Tensor]],
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Anchor centres ``(N, 2)`` input px, strides ``(N,)`` and level index ``(N,)`` for the
-    levels' feature maps, row-major per level, levels in :data:`STRIDES` order."""
+    levels' feature maps, row-major per level, levels in :data:`STRIDES` order; ``level`` indexes
+    :data:`STRIDES`."""
     points, strides, levels = [], [], []
-    for lvl, ((box, _), s) in enumerate(zip(feats, STRIDES, strict=True)):
+    first = len(STRIDES) - len(feats)
+    for lvl, ((box, _), s) in enumerate(zip(feats, level_strides(feats), strict=True), first):
         h, w = box.shape[2], box.shape[3]
         ys = (torch.arange(h, dtype=torch.float32) + 0.5) * s
         xs = (torch.arange(w, dtype=torch.float32) + 0.5) * s
@@ -133,7 +153,7 @@ class ExportModel(nn.Module):
         feats = self.net(x)
         box_raw, cls = flatten_outputs(feats)
         parts = []
-        for (b, _), s in zip(feats, STRIDES, strict=True):
+        for (b, _), s in zip(feats, level_strides(feats), strict=True):
             h, w = b.shape[2], b.shape[3]
             ys = (torch.arange(h, dtype=torch.float32, device=x.device) + 0.5) * s
             xs = (torch.arange(w, dtype=torch.float32, device=x.device) + 0.5) * s
@@ -198,7 +218,8 @@ def assign(
     ltrb_max = torch.maximum(
         torch.maximum(ax - x0, x1 - ax), torch.maximum(ay - y0, y1 - ay)
     )
-    lo = torch.tensor([r[0] for r in _SCALE_RANGES])[levels][None, :, None]
+    lo_l = torch.tensor([r[0] for r in _SCALE_RANGES])[levels]
+    lo = torch.where(levels == levels.min(), 0.0, lo_l)[None, :, None]
     hi = torch.tensor([r[1] for r in _SCALE_RANGES])[levels][None, :, None]
     in_range = (ltrb_max >= lo) & (ltrb_max <= hi)
     base = inside & near & gt_mask[:, None, :]

@@ -32,6 +32,7 @@ __all__ = [
     "TrainResult",
     "evaluate_model",
     "export_onnx",
+    "sampling_weights",
     "train_detector",
 ]
 
@@ -47,12 +48,18 @@ class TrainConfig:
         lr: peak AdamW learning rate (linear warm-up over the first epoch, cosine decay).
         weight_decay: AdamW weight decay.
         width: channel base of the network (model size grows with width^2).
+        fine_level: give the network the stride-4 output level (small objects).
         augment: random zoom / shift / flip / colour jitter.
         seed: seeds torch and numpy.
         threads: torch intra-op threads (None = torch's default).
         ema_decay: decay of the weight moving average used for validation and export.
         val_conf: confidence threshold for the validation mAP.
         max_train_images: use at most this many training images (None = all).
+        small_box_px: a training image counts as showing a small object when one of its boxes
+            has a longer side under this many pixels at the network input.
+        small_weight: images with a small object are drawn this many times as often as the
+            others (epochs sample with replacement when it is not 1; an epoch keeps the size of
+            the training set).
     """
 
     data: Path
@@ -63,12 +70,15 @@ class TrainConfig:
     lr: float = 3e-3
     weight_decay: float = 5e-4
     width: int = 16
+    fine_level: bool = True
     augment: bool = True
     seed: int = 0
     threads: int | None = None
     ema_decay: float = 0.998
     val_conf: float = 0.01
     max_train_images: int | None = None
+    small_box_px: float = 24.0
+    small_weight: float = 3.0
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch < 1:
@@ -77,6 +87,8 @@ class TrainConfig:
             raise InputError(f"imgsz must be a multiple of 32 and >= 64, got {self.imgsz}")
         if self.width < 4:
             raise InputError(f"width must be >= 4, got {self.width}")
+        if self.small_weight <= 0:
+            raise InputError(f"small_weight must be > 0, got {self.small_weight}")
 
 
 @dataclass(frozen=True)
@@ -148,6 +160,20 @@ def _pad_targets(
     return torch.from_numpy(gb), torch.from_numpy(gc), torch.from_numpy(gm)
 
 
+def sampling_weights(
+    boxes: list[np.ndarray], small_box_px: float, small_weight: float
+) -> np.ndarray:
+    """Per-image draw probabilities ``(n,)``: images with a box ``(m, 4)`` xyxy whose longer
+    side is under ``small_box_px`` weigh ``small_weight``, the others 1."""
+    small = np.array([
+        b.shape[0] > 0 and bool(np.any(np.maximum(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1])
+                                       < small_box_px))
+        for b in boxes
+    ], dtype=bool)
+    w = np.where(small, small_weight, 1.0)
+    return w / w.sum()
+
+
 def _ground_truth(split: YoloSplit, sets: LetterboxedSet) -> list[GroundTruth]:
     gts = []
     for lab, info in zip(split.labels, sets.infos, strict=True):
@@ -199,6 +225,7 @@ def export_onnx(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     export = ExportModel(copy.deepcopy(model).cpu().eval()).eval()
+    levels = "4, 8, 16, 32" if model.fine_level else "8, 16, 32"
     dummy = torch.zeros(1, 3, imgsz, imgsz)
     torch.onnx.export(
         export,
@@ -216,7 +243,7 @@ def export_onnx(
         "imgsz": repr([imgsz, imgsz]),
         "stride": "32",
         "task": "detect",
-        "raptor": "raptor anchor-free detector v1 (YOLOv8 output layout)",
+        "raptor": f"raptor anchor-free detector v2, strides {levels} (YOLOv8 output layout)",
         "description": "raptor built-in detector",
     }
     del proto.metadata_props[:]
@@ -259,7 +286,7 @@ def train_detector(
     gt_val = _ground_truth(dataset.val, val)
     names = dataset.names
 
-    model = RaptorDetNet(len(names), config.width)
+    model = RaptorDetNet(len(names), config.width, config.fine_level)
     decay: list[torch.nn.Parameter] = []
     no_decay: list[torch.nn.Parameter] = []
     for name, p in model.named_parameters():
@@ -271,6 +298,7 @@ def train_detector(
     )
     ema = _Ema(model, config.ema_decay)
     n_train = train.images.shape[0]
+    draw_p = sampling_weights(train.boxes, config.small_box_px, config.small_weight)
     per_epoch = max(1, math.ceil(n_train / config.batch))
     total_steps = per_epoch * config.epochs
     warmup = min(per_epoch, max(1, total_steps // 5))
@@ -280,7 +308,10 @@ def train_detector(
     for epoch in range(1, config.epochs + 1):
         t0 = time.perf_counter()
         model.train()
-        order = rng.permutation(n_train)
+        order: np.ndarray = (
+            rng.permutation(n_train) if config.small_weight == 1.0
+            else np.asarray(rng.choice(n_train, size=n_train, replace=True, p=draw_p))
+        )
         sums = np.zeros(3)
         lr = config.lr
         for b in range(per_epoch):
@@ -330,7 +361,7 @@ def train_detector(
         if score >= best_map:
             best_map, best_epoch = score, epoch
             best_state = copy.deepcopy(ema.model.state_dict())
-    final = RaptorDetNet(len(names), config.width)
+    final = RaptorDetNet(len(names), config.width, config.fine_level)
     final.load_state_dict(best_state)
     export_onnx(final, config.out, names, config.imgsz)
     return TrainResult(
