@@ -17,6 +17,7 @@ from raptor.filter import PoseUKF, UKFConfig
 from raptor.geometry import (
     box_mean,
     box_residual,
+    matrix_from_quat,
     min_area_rect,
     quat_from_rotvec,
     transform_points,
@@ -32,7 +33,11 @@ def _true_box(obj, cam: Camera, p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return min_area_rect(cam.project(transform_points(p, q, obj.points)))
 
 
-def _time_raptor(obj, cam: Camera, n_objects: int, steps: int, backend: str) -> np.ndarray:
+def _time_raptor(
+    obj, cam: Camera, n_objects: int, steps: int, backend: str, ego: bool = False
+) -> np.ndarray:
+    """Per-object seconds of predict + update (with ``ego``: + ``transform_frame`` with a small
+    camera motion + ``update_upright``, what the runner does per frame with camera poses)."""
     rng = np.random.default_rng(0)
     filters, boxes = [], []
     for i in range(n_objects):
@@ -46,11 +51,20 @@ def _time_raptor(obj, cam: Camera, n_objects: int, steps: int, backend: str) -> 
         )  # type: ignore[arg-type]
         boxes.append(_true_box(obj, cam, p, q))
     noise = rng.normal(size=(steps, n_objects, 5)) * [1.5, 1.5, 2.0, 2.0, 0.02]
+    # a camera step and its inverse, alternating: the state stays near the box's pose
+    R1 = matrix_from_quat(quat_from_rotvec(np.array([0.0, 0.003, 0.001])))
+    t1 = np.array([0.002, 0.0, -0.001])
+    steps_ego = ((R1, t1), (R1.T, -R1.T @ t1))
+    up = np.array([0.0, -1.0, 0.0])
     out = np.empty(steps)
     for k in range(steps):
+        Rk, tk = steps_ego[k % 2]
         t0 = time.perf_counter()
         for i, f in enumerate(filters):
             f.predict(1 / 30)
+            if ego:
+                f.transform_frame(Rk, tk)
+                f.update_upright(up, 0.3)
             f.update(boxes[i] + noise[k, i])
         out[k] = (time.perf_counter() - t0) / n_objects
     return out
@@ -119,26 +133,29 @@ def main() -> None:
         _time_raptor(obj, cam, 1, 20, "numba")
         r1 = _time_raptor(obj, cam, 1, args.steps, "numba")
         r10 = _time_raptor(obj, cam, 10, max(args.steps // 10, 50), "numba")
+        re = _time_raptor(obj, cam, 1, args.steps, "numba", ego=True)
         rn = _time_raptor(obj, cam, 1, max(args.steps // 10, 50), "numpy")
         fp = _time_filterpy(obj, cam, max(args.steps // 10, 50))
         med = {
             k: float(np.median(v)) * 1e6
-            for k, v in {"r1": r1, "r10": r10, "rn": rn, "fp": fp}.items()
+            for k, v in {"r1": r1, "r10": r10, "re": re, "rn": rn, "fp": fp}.items()
         }
         p90 = {
             k: float(np.percentile(v, 90)) * 1e6
-            for k, v in {"r1": r1, "r10": r10, "rn": rn, "fp": fp}.items()
+            for k, v in {"r1": r1, "r10": r10, "re": re, "rn": rn, "fp": fp}.items()
         }
         rows.append((name, len(obj.points), med, p90))
     print(
         "| class (points) | raptor numba, 1 object | raptor numba, 10 objects (per object) | "
-        "raptor numpy path | filterpy UKF (Euler) | filterpy / raptor |"
+        "raptor numba + ego step (transform_frame + upright) | raptor numpy path | "
+        "filterpy UKF (Euler) | filterpy / raptor |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     for name, n, med, p90 in rows:
         print(
             f"| {name} ({n}) | {med['r1']:.1f} (p90 {p90['r1']:.1f}) | {med['r10']:.1f} "
-            f"(x{med['r10'] * 10 / med['r1']:.1f} for 10) | {med['rn']:.0f} | {med['fp']:.0f} | "
+            f"(x{med['r10'] * 10 / med['r1']:.1f} for 10) | {med['re']:.1f} (p90 {p90['re']:.1f}) "
+            f"| {med['rn']:.0f} | {med['fp']:.0f} | "
             f"{med['fp'] / med['r1']:.0f}x |"
         )
     print("\nmedian microseconds per predict + update and object (p90 in brackets)")

@@ -3,8 +3,10 @@
 Thresholds sit with a margin (about 1.5x, at least a few mm / a degree) above the errors measured
 when the gate was set (150 frames each):
 
-* drone seed 7 with camera poses (ego): 0.076 m / 4.6 deg median, 88.7 % coverage;
-  without them (level camera, upright prior): 0.083 m / 5.2 deg, 88.0 %;
+* drone seed 7 with camera poses (ego; ``quadrotor`` dynamics + mirror test): 0.063 m / 2.95 deg
+  median, 88.7 % coverage (0.076 m / 4.6 deg with the earlier constant-velocity model);
+  without them (level camera, upright prior): 0.122 m / 4.4 deg, 88.7 % (0.083 m / 5.2 deg
+  before: the level-camera "up" is only approximate, so the thrust coupling costs depth here);
 * tabletop can seed 8 with ego: 0.8 mm / 0.26 deg, 100 %; tabletop camera seed 9 with ego:
   1.5 mm / 1.0 deg, 100 %.
 
@@ -27,8 +29,8 @@ from raptor.sim import SimConfig, write_simulated_sequence
 CASES = [
     # scenario, seed, class, ego, max median translation (m), max median rotation (deg),
     # min coverage
-    ("drone", 7, None, True, 0.12, 7.0, 0.85),
-    ("drone", 7, None, False, 0.13, 8.0, 0.85),
+    ("drone", 7, None, True, 0.095, 4.5, 0.85),
+    ("drone", 7, None, False, 0.18, 6.5, 0.85),
     ("tabletop", 8, "can", True, 0.004, 1.5, 0.98),
     ("tabletop", 9, "camera", True, 0.004, 2.0, 0.98),
     ("tabletop", 8, "can", False, 0.02, 180.0, 0.98),

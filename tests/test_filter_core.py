@@ -150,7 +150,7 @@ def test_process_noise_is_the_exact_double_integrator() -> None:
     np.testing.assert_allclose(white_noise_q(2 * dt, 2.0, 0.5), F @ Q @ F.T + Q, atol=1e-15)
 
 
-@pytest.mark.parametrize("name", ["constant_velocity", "static", "heading"])
+@pytest.mark.parametrize("name", ["constant_velocity", "static", "heading", "quadrotor"])
 def test_compiled_dynamics_match_numpy(name: str) -> None:
     rng = np.random.default_rng(5)
     X = np.zeros((7, 13))
@@ -159,8 +159,18 @@ def test_compiled_dynamics_match_numpy(name: str) -> None:
     X[:, 10:13] = rng.normal(size=(7, 3))
     model = get_dynamics(name)
     assert model.kernel_id is not None
+    params = np.zeros(7)
+    if name == "quadrotor":  # a tilted world up: the thrust-tilt acceleration acts
+        up = np.array([0.1, -1.0, 0.2])
+        model.up_cam = up  # type: ignore[attr-defined]
+        params = model.kernel_params()  # type: ignore[attr-defined]
+        X[:, 6:10] = quat_from_rotvec(0.3 * rng.normal(size=(7, 3)))  # near upright
+        X[:, 6:10] = quat_multiply(  # body z near the world up
+            X[:, 6:10], quat_from_rotvec(np.tile([np.pi / 2, 0.0, 0.0], (7, 1)))
+        )
+        assert np.max(np.abs(model.acceleration(X))) > 0.5  # type: ignore[attr-defined]
     out = np.empty_like(X)
-    K.propagate(X, 0.1, model.kernel_id, out)
+    K.propagate(X, 0.1, model.kernel_id, out, params)
     ref = model.propagate(X, 0.1)
     np.testing.assert_allclose(out[:, 0:6], ref[:, 0:6], atol=1e-12)
     np.testing.assert_allclose(np.abs(np.sum(out[:, 6:10] * ref[:, 6:10], axis=1)), 1.0, atol=1e-12)
@@ -307,3 +317,62 @@ def test_upright_prior_tilts_toward_up_and_keeps_yaw() -> None:
         return math.atan2(xb[2], xb[0])
 
     assert abs(heading(f.quaternion) - heading(q_tilt)) < 0.05
+
+
+@pytest.mark.parametrize("cls", ["camera", "quadrotor"])
+def test_compiled_transform_and_upright_match_numpy(cls: str) -> None:
+    from raptor.filter import PoseUKF, UKFConfig
+    from raptor.geometry import quat_from_rotvec as qrv
+
+    obj = CLASSES[cls]  # an asymmetric class and a symmetric one (pinning after the update)
+    rng = np.random.default_rng(8)
+    A = rng.normal(size=(12, 12))
+    P = A @ A.T * 1e-3 + np.eye(12) * 1e-4
+    R = matrix_from_quat(qrv(np.array([0.3, 0.5, -0.2])))
+    t = np.array([0.2, -0.1, 0.05])
+    up = np.array([0.1, -1.0, 0.3])
+    out = []
+    for backend in ("numba", "numpy"):
+        f = PoseUKF(obj, camera(), [0.1, -0.05, 0.8], qrv(np.array([0.2, -0.4, 0.1])), P,
+                    v=[0.1, 0.0, -0.2], w=[0.0, 0.3, 0.1], config=UKFConfig(backend=backend))
+        f.transform_frame(R, t)
+        s1, c1 = f.state, f.covariance
+        assert f.update_upright(up, 0.1)
+        out.append((s1, c1, f.state, f.covariance))
+    for a, b in zip(out[0], out[1], strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def test_reflected_tilt_mirrors_the_up_axis_and_keeps_the_rest() -> None:
+    from raptor.filter import PoseUKF
+    from raptor.geometry import quat_from_rotvec as qrv
+
+    obj = CLASSES["quadrotor"]  # up = z
+    q = quat_multiply(qrv(np.array([0.25, 0.0, 0.0])), upright_quaternion(obj))  # leans in y-z
+    f = PoseUKF.from_pose(obj, camera(), [0.0, 0.0, 4.0], q, rot_std=0.1)
+    n = np.array([0.0, 0.0, 1.0])  # line of sight
+    twin = f.reflected_tilt(n)
+    u = matrix_from_quat(f.quaternion) @ np.array([0.0, 0.0, 1.0])
+    u2 = matrix_from_quat(twin.quaternion) @ np.array([0.0, 0.0, 1.0])
+    np.testing.assert_allclose(u2, u - 2 * (u @ n) * n, atol=1e-9)
+    assert abs(u @ n) > 0.2  # a real lean toward the camera, mirrored away from it
+    np.testing.assert_allclose(twin.position, f.position)
+    assert np.allclose(np.linalg.eigvalsh(twin.covariance), np.linalg.eigvalsh(f.covariance))
+    twin.predict(0.1)  # independent copies
+    assert not np.allclose(twin.covariance, f.covariance)
+
+
+def test_shape_angle_gain_inflates_the_angle_variance_of_near_square_boxes() -> None:
+    from raptor.filter import PoseUKF, UKFConfig
+
+    obj = CLASSES["camera"]
+    S44 = []
+    for gain in (0.0, 1.0):
+        f = PoseUKF.from_pose(obj, camera(), [0.0, 0.0, 1.0], np.array([0.0, 0.0, 0.0, 1.0]),
+                              config=UKFConfig(shape_angle_gain=gain), pos_std=0.01, rot_std=0.02)
+        pred = f.predict_measurement()
+        S44.append(float(pred.S[4, 4]))
+        w, h = pred.z_hat[2], pred.z_hat[3]
+    R = np.square(obj.noise.meas_std)
+    expected = min((R[2] + R[3]) / (w - h) ** 2, (np.pi / 4) ** 2)
+    assert S44[1] - S44[0] == pytest.approx(expected, rel=1e-9)

@@ -123,7 +123,7 @@ def test_builtin_library_contents() -> None:
     assert quad.size == (0.27, 0.27, 0.13)
     assert quad.symmetry == "z" and quad.up == "z"
     assert quad.points.shape == (2 * CYLINDER_RING_POINTS, 3)
-    assert quad.dynamics == "constant_velocity"
+    assert quad.dynamics == "quadrotor"
     assert quad.aspect_ratio == (1.0, 5.0)
     np.testing.assert_array_equal(quad.symmetry_axis, [0, 0, 1])
     for name in ("bottle", "bowl", "can"):

@@ -291,3 +291,27 @@ def test_noise_free_with_ego_poses_stays_on_the_truth(tmp_path: Path) -> None:
     assert res.summary.rejected == 0
     t_med, r_med = _errors(seq, res.poses)
     assert t_med < 0.001 and r_med < 0.3
+
+
+def test_cli_ego_in_boxes_mode(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # `raptor track --ego auto|FILE` on boxes.csv: the CLI result equals the library run with
+    # BackendConfig(ego_poses=...), and differs from the run without ego poses
+    seq_dir = tmp_path / "tt"
+    write_simulated_sequence(SimConfig(scenario="tabletop", seed=3, frames=60), seq_dir)
+    seq = load_sequence(seq_dir)
+    ref = track_boxes(seq, config=BackendConfig(ego_poses=seq_dir / "camera_poses.txt"))
+    no_ego = track_boxes(seq, config=BackendConfig())
+    for i, ego in enumerate(("auto", str(seq_dir / "camera_poses.txt"))):
+        out = tmp_path / f"o{i}"
+        rc = cli_main(["track", str(seq_dir), "--out", str(out), "--ego", ego, "--no-eval"])
+        assert rc == 0
+        assert "ego poses" in capsys.readouterr().out
+        poses = read_poses(out / "poses.csv", classes=seq.classes)
+        np.testing.assert_allclose(poses.position, ref.poses.position, atol=1e-6)
+    assert np.max(np.abs(no_ego.poses.position - ref.poses.position)) > 1e-5
+    # --ego auto without camera_poses.txt, and a missing file, are input errors
+    (seq_dir / "camera_poses.txt").unlink()
+    for ego in ("auto", str(tmp_path / "nope.txt")):
+        rc = cli_main(["track", str(seq_dir), "--out", str(tmp_path / "bad"), "--ego", ego])
+        err = capsys.readouterr().err
+        assert rc == 2 and ("camera_poses" in err or "nope.txt" in err)

@@ -10,11 +10,13 @@ filter. The measurement is the same model: the class's points projected with dis
 What makes it "typical" (and what raptor does differently):
 
 * Euler angles are added and averaged like any other state component (gimbal lock possible).
-* Boxes are compared in OpenCV's ``minAreaRect`` convention (angle in (0, 90] deg, the measured
-  box converted to it), with the angle residual wrapped naively to [-pi, pi): when the
-  prediction and the measurement fall on different sides of the convention's 0/90 deg switch,
-  the residual jumps by a quarter turn with w and h swapped. The measurement mean is filterpy's
-  plain weighted sum.
+* Only with ``FilterpyConfig(naive_box_residual=True)``: boxes compared in OpenCV's
+  ``minAreaRect`` convention (angle in (0, 90] deg, the measured box converted to it), with the
+  angle residual wrapped naively to [-pi, pi): when the prediction and the measurement fall on
+  different sides of the convention's 0/90 deg switch, the residual jumps by a quarter turn with
+  w and h swapped (this is what gave the ~90 deg drone errors of earlier runs: a near-square
+  drone box is turned by a quarter turn). By default the residual and the measurement mean are
+  raptor's (the issue's "same measurement").
 * No gate: every box updates the filter (outliers included).
 
 For a fair comparison it gets the same life cycle as raptor's runner: it starts from init.csv
@@ -39,6 +41,7 @@ from raptor.baselines._common import BaselineResult, pose_table
 from raptor.camera import Camera
 from raptor.errors import require
 from raptor.filter import init_pose_from_box
+from raptor.geometry import box_mean, box_residual
 from raptor.io import BoxTable, Sequence
 from raptor.objects import ObjectClass
 
@@ -52,6 +55,12 @@ class FilterpyConfig:
             documentation suggests).
         lost_after_s: drop an object after this long without a box (as raptor's runner).
         use_init: start from init.csv when the sequence has one.
+        naive_box_residual: compare boxes in ``cv2.minAreaRect``'s convention with a plain
+            2-pi wrap of the angle and a plain weighted-sum measurement mean (the quarter-turn
+            jump described in the module docstring; it turns a near-square drone box by 90 deg).
+            False (default): the same measurement residual and mean as raptor
+            (``geometry.box_residual``, ``geometry.box_mean``), as the issue's "same measurement"
+            asks, so the comparison isolates the Euler state, the sigma points and the gate.
     """
 
     alpha: float = 0.1
@@ -59,6 +68,7 @@ class FilterpyConfig:
     kappa: float | None = None
     lost_after_s: float = 1.0
     use_init: bool = True
+    naive_box_residual: bool = False
 
 
 def cv_box(box: np.ndarray) -> np.ndarray:
@@ -101,7 +111,14 @@ class EulerUKF:
         sp = kalman.MerweScaledSigmaPoints(n, alpha=config.alpha, beta=config.beta, kappa=kappa)
         self.ukf: Any = kalman.UnscentedKalmanFilter(
             dim_x=n, dim_z=5, dt=1.0 / 30.0, hx=self.hx, fx=self.fx, points=sp,
-            residual_z=_residual_z,
+            **(
+                {"residual_z": _residual_z}
+                if config.naive_box_residual
+                else {
+                    "residual_z": lambda a, b: box_residual(a, b),
+                    "z_mean_fn": lambda Z, w: box_mean(np.asarray(Z), np.asarray(w)),
+                }
+            ),
         )
         nz = obj.noise
         x = np.zeros(n)

@@ -81,7 +81,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="frame rate of folders / videos without timing")
     g.add_argument("--detector", default="default", metavar="NAME|MODEL",
                    help="detector: default (the shipped model), oracle (SEQ/gt_boxes.csv of a "
-                   "rendered sequence), or a .onnx / .pt model")
+                   "rendered sequence), auto (the default model if a probe on the rendered "
+                   "sequence finds its objects, else the oracle, announced), or a .onnx / .pt "
+                   "model")
     g.add_argument("--tracker", default="flow", metavar="NAME", help="visual tracker (flow)")
     g.add_argument("--redetect", type=float, default=5.0, metavar="S",
                    help="periodic re-detection every S seconds (default 5)")
@@ -97,7 +99,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="at most N objects of a class at once")
     g.add_argument("--ego", default=None, metavar="TUM",
                    help="camera poses T_world_cam (TUM) to filter in a world frame; 'auto' = "
-                   "SEQ/camera_poses.txt")
+                   "SEQ/camera_poses.txt (boxes mode and image loop)")
     g.add_argument("--video", type=Path, default=None, metavar="OUT.mp4",
                    help="write an overlay video")
     g.add_argument("--show", action="store_true", help="show the overlay in a window")
@@ -119,6 +121,26 @@ class TrackOptions:
     dynamics: str | None = None
     evaluate: bool = True
     symmetric: tuple[tuple[str, str], ...] = ()
+    ego: str | None = None  # camera poses T_world_cam (TUM path) or "auto" = SEQ/camera_poses.txt
+
+
+def resolve_ego(ego: str | None, root: Path) -> Path | None:
+    """The camera-pose file for ``--ego`` (``auto`` = ``root/camera_poses.txt``), or None.
+
+    Raises:
+        InputError: ``auto`` without ``root/camera_poses.txt``, or a path that does not exist.
+    """
+    if ego is None:
+        return None
+    if ego == "auto":
+        path = Path(root) / "camera_poses.txt"
+        if not path.is_file():
+            raise InputError("--ego auto needs SEQ/camera_poses.txt", path)
+        return path
+    path = Path(ego)
+    if not path.is_file():
+        raise InputError("--ego: no such camera-pose file", path)
+    return path
 
 
 def options_from_args(args: argparse.Namespace) -> TrackOptions:
@@ -138,6 +160,7 @@ def options_from_args(args: argparse.Namespace) -> TrackOptions:
         dynamics=args.dynamics,
         evaluate=not args.no_eval,
         symmetric=tuple(parse_symmetric(args.symmetric).items()),
+        ego=getattr(args, "ego", None),
     )
 
 
@@ -159,6 +182,7 @@ def backend_config(options: TrackOptions) -> BackendConfig:
         lost_after_s=base.lost_after_s if options.lost_after_s is None else options.lost_after_s,
         use_init=options.use_init,
         dynamics=options.dynamics,
+        ego_poses=resolve_ego(options.ego, options.sequence),
     )
 
 
@@ -192,7 +216,8 @@ def run_backend(options: TrackOptions, *, show_progress: bool = True) -> int:
             writer.write_frame(record)
     result = backend.result()
     tum = write_tum_files(result.poses, out / "tum")
-    print(f"raptor track: {sequence.root}")
+    print(f"raptor track: {sequence.root}"
+          + (f" (ego poses: {config.ego_poses})" if config.ego_poses else ""))
     print(result.summary_text())
     print(f"wrote {poses_path} ({writer.rows} rows) and {len(tum)} TUM file(s) in {out / 'tum'}")
     if options.evaluate and sequence.gt is not None:
@@ -291,18 +316,39 @@ def _make_loop_detector(options: ImageTrackOptions, root: Path | None) -> tuple[
         if root is None:
             raise InputError("--detector oracle needs a rendered sequence directory")
         return oracle_detector(root), f"ORACLE (ground-truth boxes from {root}/gt_boxes.csv)"
-    if options.detector == "default" and not default_model_path().is_file():
-        if root is not None and (root / "gt_boxes.csv").is_file():
-            banner = "!" * 78
-            print(
-                f"{banner}\n!! the default detector model ({default_model_path()}) is not "
-                "installed:\n!! FALLING BACK TO THE ORACLE DETECTOR (ground-truth boxes of "
-                "gt_boxes.csv).\n!! Detection quality is NOT being measured in this run.\n"
-                f"{banner}", flush=True,
-            )
-            return oracle_detector(root), "ORACLE fallback (default model not installed)"
     from raptor.frontend.detect import DetectorConfig
 
+    def fallback(why: str) -> tuple[object, str]:
+        assert root is not None
+        banner = "!" * 78
+        print(
+            f"{banner}\n!! {why}:\n!! FALLING BACK TO THE ORACLE DETECTOR (ground-truth boxes "
+            "of gt_boxes.csv).\n!! Detection quality is NOT being measured in this run.\n"
+            f"{banner}", flush=True,
+        )
+        return oracle_detector(root), f"ORACLE fallback ({why})"
+
+    rendered = root is not None and (root / "gt_boxes.csv").is_file()
+    if options.detector in ("default", "auto") and not default_model_path().is_file():
+        if rendered:
+            return fallback(f"the default detector model ({default_model_path()}) is not "
+                            "installed")
+        if options.detector == "auto":
+            raise InputError("--detector auto: the default model is not installed and the "
+                             "input is not a rendered sequence")
+    if options.detector == "auto":
+        from raptor.pipeline.oracle import probe_detector
+
+        det = make_detector("default", DetectorConfig())
+        if not rendered:
+            return det, "default (auto)"
+        assert root is not None
+        probe = probe_detector(det, root)
+        text = (f"finds {probe.found} of {probe.frames} fully visible objects "
+                f"(IoU >= {probe.iou:g})")
+        if probe.frames and probe.recall >= 0.5:
+            return det, f"default model (auto: {text})"
+        return fallback(f"the default detector model {text}")
     det = make_detector(options.detector, DetectorConfig())
     return det, f"{options.detector}"
 
@@ -348,7 +394,7 @@ def run_images(options: ImageTrackOptions, *, show_progress: bool = True) -> int
         ego = Path(options.ego)
     bopts = options.backend or TrackOptions(sequence=Path(options.source), out=options.out)
     base = LoopConfig()
-    bcfg = backend_config(bopts)
+    bcfg = backend_config(dataclasses.replace(bopts, ego=None))  # the loop takes ego_poses
     bcfg = dataclasses.replace(bcfg, ukf=dataclasses.replace(bcfg.ukf, update_near_edge=False))
     checks = base.checks
     if options.min_confidence is not None:

@@ -24,10 +24,12 @@ classes:
     size: [0.27, 0.27, 0.13]
     symmetry: z
     up: z
-    dynamics: constant_velocity
+    # quadrotor dynamics: it accelerates where it leans (docs/FILTER.md); accel_std covers only
+    # what that model leaves out (2.0 with constant_velocity).
+    dynamics: quadrotor
     noise:
       meas_std: [1.5, 1.5, 2.0, 2.0, 0.03]
-      accel_std: 2.0
+      accel_std: 0.5
       ang_accel_std: 0.3
       init_pos_std: 0.3
       init_vel_std: 0.1

@@ -44,6 +44,7 @@ __all__ = [
     "ConstantVelocity",
     "DynamicsModel",
     "Heading",
+    "Quadrotor",
     "Static",
     "available_dynamics",
     "get_dynamics",
@@ -178,10 +179,73 @@ class Heading:
         return white_noise_q(dt, accel_std, ang_accel_std)
 
 
+#: Standard gravity (m/s^2).
+GRAVITY_M_S2 = 9.81
+
+
+@dataclass
+class Quadrotor:
+    """A quadrotor: it accelerates where its thrust axis (the class's ``up`` axis) tilts.
+
+    A quadrotor can only push along its body z, so holding its height it accelerates
+    horizontally by ``a = g (u / (u . up) - up)`` where ``u = R(q) a_up`` is its thrust axis and
+    ``up`` the world's up, both in the filter frame (tilt ``theta``: ``|a| = g tan(theta)``). The
+    propagation is ``p += v dt + a dt^2 / 2``, ``v += a dt``, ``q <- exp(w dt) q`` per sigma point,
+    so the attitude and the velocity are coupled: the box sequence's lateral and depth motion tell
+    the filter which way the drone leans (a single box cannot tell a lean toward the camera from
+    one away from it). The process noise (continuous white acceleration, as
+    :class:`ConstantVelocity`) covers what the model leaves out (climb, thrust changes).
+
+    ``up_cam`` (3,) is the world's up in the filter's (camera) frame at the start of the step; the
+    runner sets it before every prediction (ego poses, or a level camera). While it is None the
+    model is :class:`ConstantVelocity`. Compiled as ``kernels.DYN_QUADROTOR`` (parameters from
+    :meth:`kernel_params`).
+    """
+
+    name: str = "quadrotor"
+    state_independent_noise: bool = True
+    kernel_id: int | None = 3
+    up_axis_obj: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    up_cam: FloatArray | None = None
+    gravity: float = GRAVITY_M_S2
+
+    def kernel_params(self) -> FloatArray | None:
+        """(7,) ``[up (3, unit), a_up (3), g]`` for the compiled kernel, None without ``up_cam``."""
+        if self.up_cam is None:
+            return None
+        up = np.asarray(self.up_cam, dtype=np.float64)
+        return np.concatenate([up / np.linalg.norm(up), np.asarray(self.up_axis_obj, float),
+                               [self.gravity]])
+
+    def acceleration(self, X: FloatArray) -> FloatArray:
+        """(N, 3) thrust-tilt acceleration of the states ``X (N, 13)`` (zeros without
+        ``up_cam``)."""
+        if self.up_cam is None:
+            return np.zeros((X.shape[0], 3))
+        up = np.asarray(self.up_cam, dtype=np.float64)
+        up = up / np.linalg.norm(up)
+        u = matrix_from_quat(X[:, 6:10]) @ np.asarray(self.up_axis_obj, dtype=np.float64)
+        c = np.maximum(u @ up, 0.5)  # beyond 60 deg the hover assumption is meaningless
+        return self.gravity * (u / c[:, None] - up[None, :])
+
+    def propagate(self, X: FloatArray, dt: float) -> FloatArray:
+        a = self.acceleration(X)
+        out = _cv_propagate(X, dt)
+        out[:, 0:3] += 0.5 * a * dt * dt
+        out[:, 3:6] += a * dt
+        return out
+
+    def process_noise(
+        self, x: FloatArray, dt: float, accel_std: float, ang_accel_std: float
+    ) -> FloatArray:
+        return white_noise_q(dt, accel_std, ang_accel_std)
+
+
 _REGISTRY: dict[str, Callable[[], DynamicsModel]] = {
     "constant_velocity": ConstantVelocity,
     "static": Static,
     "heading": Heading,
+    "quadrotor": Quadrotor,
 }
 
 

@@ -32,6 +32,7 @@ N_SIGMA = 2 * N_ERR + 1
 DYN_CONSTANT_VELOCITY = 0
 DYN_STATIC = 1
 DYN_HEADING = 2
+DYN_QUADROTOR = 3
 
 _HALF_PI = 0.5 * math.pi
 #: fastmath flags: contraction and reassociation only (no finite-math assumptions, so inf/NaN
@@ -268,16 +269,24 @@ def unscented_state(
 
 
 @njit(cache=True, fastmath=_FM)
-def propagate(X: np.ndarray, dt: float, model: int, out: np.ndarray) -> None:  # pragma: no cover
+def propagate(
+    X: np.ndarray, dt: float, model: int, out: np.ndarray, dyn: np.ndarray
+) -> None:  # pragma: no cover
     """Propagate state sigma points ``X (N, 13)`` over ``dt`` with a compiled dynamics model.
 
     * ``DYN_CONSTANT_VELOCITY``: ``p += v dt``, ``q = exp(w dt) q``; v, w constant.
     * ``DYN_STATIC``: pose constant (v and w are carried unchanged and do not act).
     * ``DYN_HEADING``: like constant velocity, but the velocity is the speed along the body +x axis
       (the heading) before the step, re-aimed along the heading after it.
+    * ``DYN_QUADROTOR``: constant velocity plus the thrust-tilt acceleration
+      ``a = g (u / max(u . up, 0.5) - up)``, ``u = R(q) a_up``, with ``dyn (7,) =
+      [up (3), a_up (3), g]`` (the world's up in the filter frame, the body up axis, gravity);
+      ``p += v dt + a dt^2 / 2``, ``v += a dt`` (:class:`raptor.filter.dynamics.Quadrotor`).
     """
     dq = np.empty(4)
     R = np.empty((3, 3))
+    a = np.zeros(3)
+    s = 0.0
     for i in range(X.shape[0]):
         for k in range(N_STATE):
             out[i, k] = X[i, k]
@@ -286,8 +295,18 @@ def propagate(X: np.ndarray, dt: float, model: int, out: np.ndarray) -> None:  #
         if model == DYN_HEADING:
             q_to_mat(X[i, 6:10], R)
             s = X[i, 3] * R[0, 0] + X[i, 4] * R[1, 0] + X[i, 5] * R[2, 0]
+        if model == DYN_QUADROTOR:
+            q_to_mat(X[i, 6:10], R)
+            c = 0.0
+            for k in range(3):
+                a[k] = R[k, 0] * dyn[3] + R[k, 1] * dyn[4] + R[k, 2] * dyn[5]
+                c += a[k] * dyn[k]
+            c = max(c, 0.5)
+            for k in range(3):
+                a[k] = dyn[6] * (a[k] / c - dyn[k])
+                out[i, 3 + k] = X[i, 3 + k] + a[k] * dt
         for k in range(3):
-            out[i, k] = X[i, k] + X[i, 3 + k] * dt
+            out[i, k] = X[i, k] + X[i, 3 + k] * dt + 0.5 * a[k] * dt * dt
         q_exp(X[i, 10] * dt, X[i, 11] * dt, X[i, 12] * dt, dq)
         q_mul(dq, X[i, 6:10], out[i, 6:10])
         if model == DYN_HEADING:
@@ -311,8 +330,10 @@ def predict_kernel(
     sym_axis: np.ndarray,
     pin_var: float,
     q_ref: np.ndarray,
+    dyn: np.ndarray,
 ) -> int:  # pragma: no cover
-    """Unscented prediction: sigma points of (x, P), propagate, mean/covariance, ``+ Q``, then
+    """Unscented prediction (``dyn``: the model's parameters, see :func:`propagate`): sigma
+    points of (x, P), propagate, mean/covariance, ``+ Q``, then
     (when ``pin_var > 0``) :func:`pin_symmetry` about the object axis ``sym_axis``.
 
     Returns 0 on success, 1 when the input P is not positive definite (outputs untouched), 2 when
@@ -325,7 +346,7 @@ def predict_kernel(
     X = np.empty((N_SIGMA, N_STATE))
     sigma_points(x, L, gamma, X)
     Y = np.empty((N_SIGMA, N_STATE))
-    propagate(X, dt, model, Y)
+    propagate(X, dt, model, Y, dyn)
     unscented_state(Y, Wm, Wc, x_out, P_out)
     for r in range(N_ERR):
         for c in range(N_ERR):
@@ -831,3 +852,164 @@ def max_variance_ratio(S: np.ndarray, R: np.ndarray) -> float:  # pragma: no cov
     for i in range(S.shape[0]):
         m = max(m, S[i, i] / R[i, i])
     return m
+
+
+# ----------------------------------------------------------------------------- ego motion, prior
+
+
+@njit(cache=True, fastmath=_FM)
+def mat_to_quat(R: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    """Unit quaternion (xyzw, w >= 0) of a rotation matrix (Shepperd's method)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        out[3] = 0.25 * s
+        out[0] = (R[2, 1] - R[1, 2]) / s
+        out[1] = (R[0, 2] - R[2, 0]) / s
+        out[2] = (R[1, 0] - R[0, 1]) / s
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * math.sqrt(max(1.0 + R[0, 0] - R[1, 1] - R[2, 2], 1e-300))
+        out[3] = (R[2, 1] - R[1, 2]) / s
+        out[0] = 0.25 * s
+        out[1] = (R[0, 1] + R[1, 0]) / s
+        out[2] = (R[0, 2] + R[2, 0]) / s
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * math.sqrt(max(1.0 + R[1, 1] - R[0, 0] - R[2, 2], 1e-300))
+        out[3] = (R[0, 2] - R[2, 0]) / s
+        out[0] = (R[0, 1] + R[1, 0]) / s
+        out[1] = 0.25 * s
+        out[2] = (R[1, 2] + R[2, 1]) / s
+    else:
+        s = 2.0 * math.sqrt(max(1.0 + R[2, 2] - R[0, 0] - R[1, 1], 1e-300))
+        out[3] = (R[1, 0] - R[0, 1]) / s
+        out[0] = (R[0, 2] + R[2, 0]) / s
+        out[1] = (R[1, 2] + R[2, 1]) / s
+        out[2] = 0.25 * s
+    n = math.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
+    sg = 1.0 if out[3] >= 0.0 else -1.0
+    for k in range(4):
+        out[k] = sg * out[k] / n
+
+
+@njit(cache=True, fastmath=_FM)
+def transform_kernel(
+    x: np.ndarray, P: np.ndarray, R: np.ndarray, t: np.ndarray, q_ref: np.ndarray
+) -> None:  # pragma: no cover
+    """In place: re-express state and covariance in a new frame ``(R, t)`` (see
+    :meth:`raptor.filter.PoseUKF.transform_frame`): ``p <- R p + t``, ``v, w <- R v, R w``,
+    ``q, q_ref <- q_R q, q_R q_ref``, ``P <- B P B^T`` with ``B = diag(R, R, R, R)``."""
+    q_r = np.empty(4)
+    mat_to_quat(R, q_r)
+    tmp = np.empty(4)
+    for b in (0, 3, 10):
+        for k in range(3):
+            tmp[k] = R[k, 0] * x[b] + R[k, 1] * x[b + 1] + R[k, 2] * x[b + 2]
+        for k in range(3):
+            x[b + k] = tmp[k] + (t[k] if b == 0 else 0.0)
+    for qv in (x[6:10], q_ref):
+        q_mul(q_r, qv, tmp)
+        n = math.sqrt(tmp[0] ** 2 + tmp[1] ** 2 + tmp[2] ** 2 + tmp[3] ** 2)
+        for k in range(4):
+            qv[k] = tmp[k] / n
+    M = np.empty((N_ERR, N_ERR))  # M = P B^T, then P = B M
+    for i in range(N_ERR):
+        for bj in range(4):
+            for c in range(3):
+                s = 0.0
+                for k in range(3):
+                    s += P[i, 3 * bj + k] * R[c, k]
+                M[i, 3 * bj + c] = s
+    for bi in range(4):
+        for r in range(3):
+            for j in range(N_ERR):
+                s = 0.0
+                for k in range(3):
+                    s += R[r, k] * M[3 * bi + k, j]
+                P[3 * bi + r, j] = s
+    for i in range(N_ERR):
+        for j in range(i + 1, N_ERR):
+            s = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = s
+            P[j, i] = s
+
+
+@njit(cache=True, fastmath=_FM)
+def upright_kernel(
+    x: np.ndarray,
+    P: np.ndarray,
+    up_obj: np.ndarray,
+    g: np.ndarray,
+    var: float,
+    x_out: np.ndarray,
+    P_out: np.ndarray,
+    sym_axis: np.ndarray,
+    pin_var: float,
+    q_ref: np.ndarray,
+) -> int:  # pragma: no cover
+    """Upright pseudo-measurement ``R(q) up_obj = g`` (unit ``g``, noise ``var I``): EKF update
+    with ``H = -[u]x`` on the rotation block (see :meth:`raptor.filter.PoseUKF.update_upright`),
+    then symmetry pinning. Returns 0 on success, 1 when S is singular (outputs untouched), 2 when
+    the new covariance is not SPD (the caller repairs and pins), ``+ 8`` to re-anchor q_ref."""
+    Rq = np.empty((3, 3))
+    q_to_mat(x[6:10], Rq)
+    u = np.empty(3)
+    for k in range(3):
+        u[k] = Rq[k, 0] * up_obj[0] + Rq[k, 1] * up_obj[1] + Rq[k, 2] * up_obj[2]
+    Hs = np.empty((3, 3))  # -[u]x
+    Hs[0, 0], Hs[0, 1], Hs[0, 2] = 0.0, u[2], -u[1]
+    Hs[1, 0], Hs[1, 1], Hs[1, 2] = -u[2], 0.0, u[0]
+    Hs[2, 0], Hs[2, 1], Hs[2, 2] = u[1], -u[0], 0.0
+    PHt = np.empty((N_ERR, 3))
+    for i in range(N_ERR):
+        for c in range(3):
+            s = 0.0
+            for k in range(3):
+                s += P[i, 6 + k] * Hs[c, k]
+            PHt[i, c] = s
+    S = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            s = 0.0
+            for k in range(3):
+                s += Hs[r, k] * PHt[6 + k, c]
+            S[r, c] = s + (var if r == c else 0.0)
+    L = np.empty((3, 3))
+    if not cholesky_lower(S, L):
+        return 1
+    # Kt = S^-1 PHt^T (3, N_ERR), column by column
+    Kt = np.empty((3, N_ERR))
+    col = np.empty(3)
+    sol = np.empty(3)
+    for i in range(N_ERR):
+        for c in range(3):
+            col[c] = PHt[i, c]
+        chol_solve(L, col, sol)
+        for c in range(3):
+            Kt[c, i] = sol[c]
+    dx = np.empty(N_ERR)
+    for i in range(N_ERR):
+        s = 0.0
+        for c in range(3):
+            s += Kt[c, i] * (g[c] - u[c])
+        dx[i] = s
+    boxplus(x, dx, x_out)
+    for i in range(N_ERR):
+        for j in range(i, N_ERR):
+            s = 0.0
+            for c in range(3):
+                s += PHt[i, c] * Kt[c, j]
+            P_out[i, j] = P[i, j] - 0.5 * s
+    for i in range(N_ERR):
+        for j in range(i, N_ERR):
+            s2 = 0.0
+            for c in range(3):
+                s2 += PHt[j, c] * Kt[c, i]
+            v = P_out[i, j] - 0.5 * s2
+            P_out[i, j] = v
+            P_out[j, i] = v
+    Lp = np.empty((N_ERR, N_ERR))
+    if not cholesky_lower(P_out, Lp):
+        return 2
+    if pin_var > 0.0 and not pin_symmetry(x_out, P_out, sym_axis, pin_var, q_ref):
+        return 8
+    return 0

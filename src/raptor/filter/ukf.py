@@ -59,6 +59,8 @@ def numba_available() -> bool:
     return _HAVE_NUMBA
 
 
+_NO_PARAMS = np.zeros(7)  # kernel dynamics parameters of models that take none
+
 @dataclass(frozen=True)
 class UKFConfig:
     """Configuration of :class:`PoseUKF`.
@@ -109,6 +111,11 @@ class UKFConfig:
             ``S`` inflated by ``d2 / threshold`` (a Huber weight on the innovation; gain and
             covariance reduction shrink together), so a gross error that slips through the gate
             kicks the state less. None disables it.
+        shape_angle_gain: extra angle variance of near-square boxes, ``gain (R_ww + R_hh) /
+            (w - h)^2`` (rad^2, capped at (pi/4)^2) added to ``S[4, 4]``: the rectangle's angle
+            around a near-round outline is ill-conditioned. 0 (default) disables it: 1.0 fixed
+            the tabletop's one inconsistent seed (bowl, ANEES 15.8 -> 0.9) but cost the drone
+            rotation accuracy (seeds 0-9: 2.08 -> 2.25 deg median), see docs/FILTER.md.
         backend: ``"numba"`` (compiled kernels), ``"numpy"`` (reference) or ``"auto"``.
     """
 
@@ -132,6 +139,7 @@ class UKFConfig:
     progressive_ratio: float = 25.0
     max_progressive_steps: int = 8
     robust_probability: float | None = 0.99
+    shape_angle_gain: float = 0.0
     backend: Backend = "auto"
 
     def __post_init__(self) -> None:
@@ -221,6 +229,8 @@ class PoseUKF:
         self._K = np.ascontiguousarray(camera.K, dtype=np.float64)
         self._dist = np.ascontiguousarray(camera.dist, dtype=np.float64)
         self._R = measurement_noise(obj.noise.meas_std)
+        self._R_base = self._R.copy()
+        self._shape_scale = 1.0
         self._gamma, self._wm, self._wc = manifold.scaled_ut_weights(
             12, self.config.alpha, self.config.beta, self.config.kappa
         )
@@ -234,6 +244,7 @@ class PoseUKF:
         # kernel arguments: axis (zeros when not symmetric) and pin variance (0 disables pinning)
         self._sym_k = np.zeros(3) if self._sym_axis is None else self._sym_axis.copy()
         self._pin_k = 0.0 if self._sym_axis is None else self._pin_var
+        self._up_k = np.zeros(3) if obj.up_axis is None else np.array(obj.up_axis, dtype=np.float64)
         self._xb = np.empty(13)  # double buffers of the compiled path
         self._Pb = np.empty((12, 12))
         self._q_ref = x[6:10].copy()
@@ -374,10 +385,14 @@ class PoseUKF:
         change. Used with camera poses (odometry): the filter then tracks the object's motion in
         the world, so a static object is exactly ``static`` whatever the camera does.
         """
+        R = np.ascontiguousarray(R_new_old, dtype=np.float64).reshape(3, 3)
+        t = np.ascontiguousarray(t_new_old, dtype=np.float64).reshape(3)
+        self._pred = None
+        if self._numba:
+            _k.transform_kernel(self._x, self._P, R, t, self._q_ref)
+            return
         from raptor.geometry import quat_from_matrix
 
-        R = np.asarray(R_new_old, dtype=np.float64).reshape(3, 3)
-        t = np.asarray(t_new_old, dtype=np.float64).reshape(3)
         q_r = quat_normalize(quat_from_matrix(R))
         x = self._x
         x[0:3] = R @ x[0:3] + t
@@ -409,6 +424,17 @@ class PoseUKF:
 
         g = np.asarray(up_cam, dtype=np.float64).reshape(3)
         g = g / np.linalg.norm(g)
+        if self._numba:
+            code = _k.upright_kernel(
+                self._x, self._P, self._up_k, g, std_rad**2, self._xb, self._Pb,
+                self._sym_k, self._pin_k, self._q_ref,
+            )
+            if code == 1:
+                return False
+            self._xb, self._Pb, self._x, self._P = self._x, self._P, self._xb, self._Pb
+            self._pred = None
+            self._after_kernel(code)
+            return True
         u = matrix_from_quat(self._x[6:10]) @ np.asarray(up, dtype=np.float64)
         H = np.zeros((3, 12))
         H[:, 6:9] = -np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
@@ -429,6 +455,58 @@ class PoseUKF:
         self._apply_symmetry()
         return True
 
+    def copy(self) -> PoseUKF:
+        """An independent copy (state, covariance, buffers and dynamics-model instance; the
+        class, camera and configuration are shared, they are not modified)."""
+        import copy
+
+        twin = copy.copy(self)
+        twin._x, twin._P = self._x.copy(), self._P.copy()
+        twin._xb, twin._Pb = np.empty(13), np.empty((12, 12))
+        twin._q_ref = self._q_ref.copy()
+        twin._pred = None
+        twin.dynamics = copy.copy(self.dynamics)
+        return twin
+
+    def reflected_tilt(self, normal_cam: FloatArray) -> PoseUKF:
+        """A copy of this filter whose up axis is mirrored in the plane perpendicular to
+        ``normal_cam (3,)`` (camera frame): ``u' = u - 2 (u . n) n``.
+
+        A box of an object seen from the side does not tell a lean toward the camera from the
+        same lean away from it (the two outlines are mirror images); with ``n`` the horizontal
+        line of sight the copy is that twin hypothesis. The rotation is ``q' = r q`` with ``r``
+        the minimal rotation taking ``u`` to ``u'``; the rotation and rate blocks of the
+        covariance and the angular rate are turned by ``r`` too. A class without an up axis gives
+        an unchanged copy.
+        """
+        from raptor.geometry import matrix_from_quat, quat_from_rotvec
+
+        twin = self.copy()
+        up = self.obj.up_axis
+        if up is None:
+            return twin
+        n = np.asarray(normal_cam, dtype=np.float64).reshape(3)
+        n = n / np.linalg.norm(n)
+        u = matrix_from_quat(self._x[6:10]) @ np.asarray(up, dtype=np.float64)
+        u2 = u - 2.0 * float(u @ n) * n
+        axis = np.cross(u, u2)
+        s_ang = float(np.linalg.norm(axis))
+        if s_ang < 1e-12:
+            return twin
+        rv = axis / s_ang * math.atan2(s_ang, float(u @ u2))
+        r_q = quat_from_rotvec(rv)
+        Rr = matrix_from_quat(r_q)
+        x = twin._x
+        x[6:10] = quat_normalize(quat_multiply(r_q, x[6:10]))
+        x[10:13] = Rr @ x[10:13]
+        B = np.eye(12)
+        B[6:9, 6:9] = Rr
+        B[9:12, 9:12] = Rr
+        twin._P = np.ascontiguousarray(B @ self._P @ B.T)
+        twin._pred = None
+        twin._apply_symmetry()
+        return twin
+
     def predict(self, dt: float) -> None:
         """Propagate the state ``dt`` s (``dt >= 0``; 0 is a no-op) with the dynamics model."""
         dt = float(dt)
@@ -439,8 +517,15 @@ class PoseUKF:
         Q = self._process_noise(dt)
         if self._kernel_id is not None:
             x_new, P_new = self._xb, self._Pb
-            args = (Q, dt, self._kernel_id, self._gamma, self._wm, self._wc, x_new, P_new,
-                    self._sym_k, self._pin_k, self._q_ref)  # fmt: skip
+            kid, params = self._kernel_id, _NO_PARAMS
+            if kid == _k.DYN_QUADROTOR:
+                pr = self.dynamics.kernel_params()  # type: ignore[attr-defined]
+                if pr is None:
+                    kid = _k.DYN_CONSTANT_VELOCITY
+                else:
+                    params = pr
+            args = (Q, dt, kid, self._gamma, self._wm, self._wc, x_new, P_new,
+                    self._sym_k, self._pin_k, self._q_ref, params)  # fmt: skip
             code = _k.predict_kernel(self._x, self._P, *args)
             if code == 1:
                 self._repair()
@@ -533,6 +618,7 @@ class PoseUKF:
                     self._x, self._P, self._points, self._K, self._dist, self._R,
                     self._gamma, self._wm, self._wc, z_hat, S, Pxz,
                 )  # fmt: skip
+            self._add_shape_noise(z_hat, S)
             self._pred = MeasurementPrediction(z_hat=z_hat, S=S, P_xz=Pxz)
         else:
             self._pred = unscented_measurement(
@@ -545,7 +631,20 @@ class PoseUKF:
                 self.camera,
                 self._R,
             )
+            self._add_shape_noise(self._pred.z_hat, self._pred.S)
         return self._pred
+
+    def _add_shape_noise(self, z_hat: FloatArray, S: FloatArray) -> None:
+        """In place: ``S[4, 4] += shape_angle_gain (R_ww + R_hh) / (w - h)^2`` (capped at
+        ``(pi/4)^2``): the angle of the rectangle around a near-round outline is ill-conditioned
+        (a side error of ``s`` px turns it by about ``s / |w - h|`` rad), which a diagonal R
+        does not say. Scaled like R in the progressive update."""
+        gain = self.config.shape_angle_gain
+        if gain <= 0.0:
+            return
+        dwh = float(z_hat[2] - z_hat[3])
+        var = gain * (self._R_base[2, 2] + self._R_base[3, 3]) / max(dwh * dwh, 1e-12)
+        S[4, 4] += self._shape_scale * min(var, (0.25 * math.pi) ** 2)
 
     def gate(self, z: FloatArray) -> GateResult:
         """Test box ``z (5,)`` against the prediction without updating (see :class:`GateStatus`)."""
@@ -640,6 +739,7 @@ class PoseUKF:
             # robust weight: the noise R + (inflate - 1) S makes the whole update use S * inflate
             R_eff = R_saved + (inflate - 1.0) * pred.S if inflate > 1.0 else R_saved
             self._R = np.ascontiguousarray(R_eff * n_steps)
+            self._shape_scale = float(n_steps)
             try:
                 for _ in range(n_steps):
                     self._pred = None
@@ -647,6 +747,7 @@ class PoseUKF:
                     self._apply_update(box_residual(zb, pr.z_hat), pr)
             finally:
                 self._R = R_saved
+                self._shape_scale = 1.0
                 self._pred = None
         object.__setattr__(g, "updated", True)
         return g

@@ -57,6 +57,7 @@ from raptor.camera import Camera
 from raptor.errors import InputError
 from raptor.filter import (
     DynamicsModel,
+    GateResult,
     GateStatus,
     PoseUKF,
     UKFConfig,
@@ -119,6 +120,14 @@ class BackendConfig:
             angular rate (rad/s) of the camera, added in quadrature to the class's initial
             velocity and angular-rate std-devs (a track starts with zero apparent velocity, but
             a moving camera gives a static object an apparent velocity).
+        mirror_window_s: for classes whose dynamics couples the lean to the motion
+            (``quadrotor``) and whose up is known (ego poses or ``level_camera``): every
+            ``mirror_window_s`` seconds a twin filter is started with the lean mirrored in the
+            line of sight (:meth:`PoseUKF.reflected_tilt`; one box cannot tell a lean toward the
+            camera from one away from it), run on the same boxes, and the filter replaced by the
+            twin when the twin explains the window's boxes better by more than
+            ``mirror_margin`` (log-likelihood). 0 disables the test.
+        mirror_margin: the log-likelihood margin (natural log) for the switch.
     """
 
     ukf: UKFConfig = field(default_factory=UKFConfig)
@@ -136,6 +145,8 @@ class BackendConfig:
     world_up: tuple[float, float, float] = (0.0, 0.0, 1.0)
     level_camera: bool = False
     camera_angvel_std: float = 0.7
+    mirror_window_s: float = 0.5
+    mirror_margin: float = 3.0
 
     def __post_init__(self) -> None:
         if not self.lost_after_s > 0:
@@ -349,6 +360,10 @@ class _Track:
     t_accepted: float  # timestamp of the last accepted box (or of the start)
     rejections: int = 0  # consecutive gated boxes that did not update the filter
     cam: tuple[np.ndarray, np.ndarray] | None = None  # (R_world_cam, p_world_cam) of the state
+    twin: PoseUKF | None = None  # mirrored-lean hypothesis (quadrotor-like classes)
+    llr: float = 0.0  # log-likelihood of ukf minus twin since t_twin
+    t_twin: float = 0.0
+    flips: int = 0  # times the twin won
 
 
 def camera_pose_at(traj: TumTrajectory, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -483,8 +498,14 @@ class BoxBackend:
 
     def _upright(self, tr: _Track, cam_now: tuple[np.ndarray, np.ndarray] | None) -> None:
         """Apply the upright prior of :class:`BackendConfig` to ``tr``'s filter."""
+        if tr.ukf is not None:
+            self._upright_ukf(tr.ukf, tr.obj, cam_now)
+
+    def _upright_ukf(
+        self, ukf: PoseUKF, obj: ObjectClass, cam_now: tuple[np.ndarray, np.ndarray] | None
+    ) -> None:
         std = self.config.upright_std
-        if tr.ukf is None or tr.obj.up_axis is None or not math.isfinite(std):
+        if obj.up_axis is None or not math.isfinite(std):
             return
         if cam_now is None:
             if not self.config.level_camera:
@@ -492,7 +513,75 @@ class BoxBackend:
             g = np.array([0.0, -1.0, 0.0])
         else:
             g = cam_now[0].T @ np.asarray(self.config.world_up, dtype=np.float64)
-        tr.ukf.update_upright(g, std)
+        ukf.update_upright(g, std)
+
+    def _up_cam(self, cam: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray | None:
+        """The world's up (3,) in the camera frame ``cam`` (ego), camera ``-y`` for a level
+        camera without ego poses, else None."""
+        if cam is not None:
+            return cam[0].T @ np.asarray(self.config.world_up, dtype=np.float64)
+        if self.ego is None and self.config.level_camera:
+            return np.array([0.0, -1.0, 0.0])
+        return None
+
+    def _set_up_direction(
+        self, ukf: PoseUKF, obj: ObjectClass, cam: tuple[np.ndarray, np.ndarray] | None
+    ) -> None:
+        """Tell a dynamics model that uses the world's up (``up_cam``, e.g. ``quadrotor``) where
+        it is in the filter's frame ``cam`` (before the prediction)."""
+        dyn = ukf.dynamics
+        if not hasattr(dyn, "up_cam"):
+            return
+        up = self._up_cam(cam) if obj.up_axis is not None else None
+        if obj.up_axis is not None:
+            dyn.up_axis_obj = tuple(float(c) for c in obj.up_axis)  # type: ignore[attr-defined]
+        dyn.up_cam = up
+
+    def _mirror_enabled(self, tr: _Track, cam: tuple[np.ndarray, np.ndarray] | None) -> bool:
+        return (
+            self.config.mirror_window_s > 0.0
+            and tr.ukf is not None
+            and tr.obj.up_axis is not None
+            and hasattr(tr.ukf.dynamics, "up_cam")
+            and self._up_cam(cam) is not None
+        )
+
+    def _mirror_step(
+        self,
+        tr: _Track,
+        timestamp: float,
+        dt: float,
+        cam_prev: tuple[np.ndarray, np.ndarray] | None,
+        cam_now: tuple[np.ndarray, np.ndarray] | None,
+        box: np.ndarray | None,
+        res: GateResult | None,
+    ) -> None:
+        """Advance the twin hypothesis like the filter, compare, swap or re-spawn it."""
+        twin = tr.twin
+        assert tr.ukf is not None
+        if twin is not None:
+            if dt > 0:
+                self._set_up_direction(twin, tr.obj, cam_prev)
+                twin.predict(dt)
+            if cam_prev is not None and cam_now is not None:
+                (R_old, p_old), (R_now, p_now) = cam_prev, cam_now
+                twin.transform_frame(R_now.T @ R_old, R_now.T @ (p_old - p_now))
+            self._upright_ukf(twin, tr.obj, cam_now)
+            if box is not None and res is not None:
+                tr.llr += _log_likelihood(res) - _log_likelihood(twin.update(box))
+        if twin is None or timestamp - tr.t_twin >= self.config.mirror_window_s:
+            if twin is not None and tr.llr < -self.config.mirror_margin:
+                tr.ukf = twin
+                tr.flips += 1
+            up = self._up_cam(cam_now)
+            assert up is not None
+            los = tr.ukf.position / max(float(np.linalg.norm(tr.ukf.position)), 1e-9)
+            n = los - float(los @ up) * up
+            tr.twin = (
+                tr.ukf.reflected_tilt(n) if float(np.linalg.norm(n)) > 1e-6 else None
+            )
+            tr.llr = 0.0
+            tr.t_twin = timestamp
 
     @staticmethod
     def _to_frame(
@@ -574,7 +663,7 @@ class BoxBackend:
             status = STATUS_PREDICTED
             t0 = time.perf_counter()
             if tr.ukf is not None and timestamp - tr.t_accepted > lost_after:
-                tr.ukf = None  # coasted too long: drop the estimate
+                tr.ukf = tr.twin = None  # coasted too long: drop the estimate
             if oid in box_started:
                 status = STATUS_TRACKING  # its filter was started from this frame's box
                 outcome = OUTCOME_INITIALISED  # (logged above)
@@ -591,11 +680,15 @@ class BoxBackend:
                         outcome = OUTCOME_IGNORED
             else:
                 dt = timestamp - tr.t_filter
+                cam_prev = tr.cam
+                res: GateResult | None = None
                 if dt > 0:
+                    self._set_up_direction(tr.ukf, tr.obj, cam_prev)
                     tr.ukf.predict(dt)
                     tr.t_filter = timestamp
                 self._to_frame(tr, cam_now)
                 self._upright(tr, cam_now)
+                ukf_before = tr.ukf
                 if meas is not None:
                     res = tr.ukf.update(np.asarray(meas.box, float))
                     outcome = res.status.value
@@ -615,8 +708,16 @@ class BoxBackend:
                         tr.t_filter = tr.t_accepted = timestamp
                         tr.cam = cam_now
                         status = STATUS_TRACKING
+                if tr.ukf is not ukf_before:  # re-initialised
+                    tr.twin = None
+                elif self._mirror_enabled(tr, cam_now):
+                    self._mirror_step(
+                        tr, timestamp, dt, cam_prev, cam_now,
+                        None if meas is None else np.asarray(meas.box, float), res,
+                    )
                 if tr.ukf is not None and not np.all(np.isfinite(tr.ukf.position)):
                     tr.ukf = None  # numerically broken: report lost, re-acquire from a box
+                    tr.twin = None
                     status = STATUS_LOST
                 self._step_times.append(time.perf_counter() - t0)
             if outcome is not None and oid not in box_started:
@@ -703,6 +804,14 @@ class BoxBackend:
 
 
 # --------------------------------------------------------------------------------------------
+
+
+def _log_likelihood(res: GateResult) -> float:
+    """Gaussian log-likelihood (up to a constant) of a gated box, with ``d2`` capped at the gate
+    threshold (an outlier costs the same to every hypothesis)."""
+    d2 = min(float(res.d2), float(res.threshold)) if math.isfinite(res.d2) else res.threshold
+    sign, logdet = np.linalg.slogdet(res.S) if np.all(np.isfinite(res.S)) else (0.0, 0.0)
+    return -0.5 * (d2 + (float(logdet) if sign > 0 else 0.0))
 
 
 def group_boxes(boxes: BoxTable | None) -> dict[int, list[Measurement]]:
