@@ -22,7 +22,8 @@ from raptor.pipeline.loop import (
     LoopConfig,
     LoopFrameResult,
     PoseCsvSink,
-    _reexpress,
+    _Track,
+    measured_box_in_view,
 )
 from raptor.pipeline.oracle import OracleDetector, oracle_detector
 from raptor.pipeline.sources import FolderSource, Frame, SequenceSource, VideoSource
@@ -77,11 +78,19 @@ def _errors(root: Path, poses: object) -> np.ndarray:
 # ------------------------------------------------------------------------------ unit pieces
 
 
-def test_reexpress_moves_state_into_the_new_camera_frame() -> None:
+def _cam320() -> object:
     from raptor.camera import Camera
-    from raptor.objects import builtin_classes
 
-    cam = Camera(np.array([[300.0, 0, 160], [0, 300, 120], [0, 0, 1]]), np.zeros(5), 320, 240)
+    return Camera(np.array([[300.0, 0, 160], [0, 300, 120], [0, 0, 1]]), np.zeros(5), 320, 240)
+
+
+def test_ego_motion_is_the_filters_transform_frame() -> None:
+    """The loop's per-frame prediction re-expresses the state with PoseUKF.transform_frame
+    (T_cam_now_cam_prev from the camera poses), exactly as the back-end does."""
+    from raptor.objects import builtin_classes
+    from raptor.pipeline.backend import BackendConfig
+
+    cam = _cam320()
     obj = builtin_classes()["mug"]
     rng = np.random.default_rng(1)
     q = quat_from_rotvec(rng.normal(size=3) * 0.3)
@@ -89,17 +98,80 @@ def test_reexpress_moves_state_into_the_new_camera_frame() -> None:
     P = A @ A.T * 1e-3 + np.eye(12) * 1e-4
     ukf = PoseUKF(obj, cam, np.array([0.1, -0.05, 1.0]), q, P, v=np.array([0.1, 0, 0]),
                   w=np.array([0, 0.2, 0]))
-    R = matrix_from_quat(quat_from_rotvec(np.array([0.05, -0.1, 0.02])))
-    t = np.array([0.02, 0.01, -0.1])
-    new = _reexpress(ukf, R, t)
-    np.testing.assert_allclose(new.position, R @ ukf.position + t, atol=1e-12)
-    np.testing.assert_allclose(new.velocity, R @ ukf.velocity, atol=1e-12)
-    np.testing.assert_allclose(new.angular_velocity, R @ ukf.angular_velocity, atol=1e-12)
-    np.testing.assert_allclose(matrix_from_quat(new.quaternion),
-                               R @ matrix_from_quat(ukf.quaternion), atol=1e-9)
-    np.testing.assert_allclose(new.covariance[0:3, 0:3], R @ P[0:3, 0:3] @ R.T, atol=1e-12)
-    # the total uncertainty is unchanged by a rotation
-    np.testing.assert_allclose(np.trace(new.covariance), np.trace(P), rtol=1e-9)
+    ref = PoseUKF(obj, cam, np.array([0.1, -0.05, 1.0]), q, P, v=np.array([0.1, 0, 0]),
+                  w=np.array([0, 0.2, 0]))
+    R0 = matrix_from_quat(quat_from_rotvec(np.array([0.3, 0.1, -0.2])))
+    p0 = np.array([1.0, 2.0, 0.5])
+    R1 = matrix_from_quat(quat_from_rotvec(np.array([0.35, 0.0, -0.1])))
+    p1 = np.array([1.05, 1.98, 0.52])
+    cfg = LoopConfig(backend=BackendConfig(upright_std=float("inf")))
+    loop = ImageLoop(cam, {"mug": obj}, cfg, None)  # type: ignore[arg-type]
+    tr = _Track(0, obj, ukf, None, 0.0, 0.0, cam=(R0, p0))
+    loop._cam_now = (R1, p1)
+    loop._predict(tr, 0.0)  # dt = 0: only the frame change
+    R, t = R1.T @ R0, R1.T @ (p0 - p1)
+    np.testing.assert_allclose(ukf.position, R @ ref.position + t, atol=1e-12)
+    np.testing.assert_allclose(ukf.velocity, R @ ref.velocity, atol=1e-12)
+    np.testing.assert_allclose(matrix_from_quat(ukf.quaternion),
+                               R @ matrix_from_quat(ref.quaternion), atol=1e-9)
+    ref.transform_frame(R, t)  # the filter's own frame change: identical state and covariance
+    np.testing.assert_allclose(ukf.covariance, ref.covariance, atol=1e-12)
+    np.testing.assert_allclose(ukf.quaternion, ref.quaternion, atol=1e-12)
+    assert tr.cam is not None and tr.cam[1] is p1
+    np.testing.assert_allclose(np.trace(ukf.covariance), np.trace(P), rtol=1e-9)
+
+
+def test_measured_box_in_view_is_the_edge_z_test_on_the_measured_box() -> None:
+    cam = _cam320()
+    std = np.array([1.5, 1.5, 2.0, 2.0, 0.03])
+    # axis-aligned box: z_left = (cx - w/2 - margin) / sqrt(s_cx^2 + s_w^2 / 4)
+    s = float(np.sqrt(1.5**2 + 2.0**2 / 4))
+    for gap in (0.0, 1.0, 3.0, 4.0, 5.0, 20.0):
+        box = np.array([gap + 20.0, 120.0, 40.0, 30.0, 0.0])  # left edge `gap` px from u = 0
+        assert measured_box_in_view(box, std, cam, 2.33) == (gap / s >= 2.33), gap  # type: ignore[arg-type]
+    assert measured_box_in_view(np.array([160.0, 120, 40, 30, 0.3]), std, cam, 2.33)  # type: ignore[arg-type]
+    # touching the bottom border: may be truncated
+    assert not measured_box_in_view(np.array([160.0, 224.5, 40, 30, 0.0]), std, cam, 2.33)  # type: ignore[arg-type]
+    # the margin counts as border
+    assert not measured_box_in_view(np.array([30.0, 120, 40, 30, 0]), std, cam, 2.33, 15.0)  # type: ignore[arg-type]
+    assert measured_box_in_view(np.array([30.0, 120, 40, 30, 0]), std, cam, 2.33, 0.0)  # type: ignore[arg-type]
+
+
+def test_truncated_box_rule_uncertain_prediction_complete_box_updates() -> None:
+    """An uncertain filter's predicted box reaches the border (near_edge) with the object in
+    the middle: a complete measured box updates it; a box cut by the border does not."""
+    from raptor.filter import GateStatus
+    from raptor.objects import builtin_classes
+
+    cam = _cam320()
+    obj = builtin_classes()["mug"]
+    loop = ImageLoop(cam, {"mug": obj}, LoopConfig(), None)  # type: ignore[arg-type]
+
+    def uncertain() -> PoseUKF:
+        P = np.diag([0.2**2, 0.2**2, 0.1**2] + [0.01] * 3 + [0.05**2] * 3 + [0.01] * 3)
+        return PoseUKF(obj, cam, np.array([0.0, 0.0, 0.8]), np.array([0, 0, 0, 1.0]), P)
+
+    f = uncertain()
+    z_hat = f.predict_measurement().z_hat.copy()
+    assert f.gate(z_hat).status is GateStatus.NEAR_EDGE  # the wide S reaches the border
+    assert measured_box_in_view(z_hat, np.asarray(obj.noise.meas_std), cam, 2.33)  # type: ignore[arg-type]
+    g = loop._gated_update(f, z_hat)
+    assert g.status is GateStatus.NEAR_EDGE and g.updated
+    assert np.trace(f.covariance[:3, :3]) < np.trace(uncertain().covariance[:3, :3])
+    # the same filter with a box clipped at the right border: held back
+    f2 = uncertain()
+    cut = z_hat.copy()
+    right = 319.0
+    cut[2] = (right - (cut[0] - 0.5 * z_hat[2]))  # from the left edge to the border
+    cut[0] = right - 0.5 * cut[2]
+    g2 = f2.gate(cut)
+    if g2.status is GateStatus.NEAR_EDGE:
+        before = f2.covariance.copy()
+        g2 = loop._gated_update(f2, cut)
+        assert not g2.updated
+        np.testing.assert_array_equal(f2.covariance, before)
+    else:  # outside the chi-square gate: not used either
+        assert not loop._gated_update(f2, cut).updated
 
 
 def test_oracle_detector_needs_a_frame_and_returns_visible_boxes(drone_seq: Path) -> None:
@@ -360,3 +432,63 @@ def test_cli_camera_size_mismatch_is_a_clear_error(drone_seq: Path, tmp_path: Pa
     err = capsys.readouterr()
     assert rc != 0
     assert "camera.yaml" in err.err + err.out
+
+
+def test_cli_bag_out_round_trip_through_rosbags(drone_seq: Path, tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """`raptor track ... --bag-out` writes the loop's poses as PoseWithCovarianceStamped; reading
+    the bag back with rosbags gives poses.csv's rows that have a pose."""
+    pytest.importorskip("rosbags")
+    from rosbags.highlevel import AnyReader
+
+    from raptor.cli import main
+
+    out, bag = tmp_path / "out", tmp_path / "poses.bag"
+    rc = main(["track", str(drone_seq), "--out", str(out), "--detector", "oracle", "--no-init",
+               "--no-eval", "--bag-out", str(bag)])
+    assert rc == 0 and bag.is_file(), capsys.readouterr().out
+    poses = read_poses(out / "poses.csv")
+    keep = np.all(np.isfinite(poses.position), axis=1)
+    assert np.sum(keep) >= 20
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.msgtype.endswith("PoseWithCovarianceStamped")]
+        assert [c.topic for c in conns] == ["/raptor/object_0/pose"]
+        msgs = [(t, reader.deserialize(raw, c.msgtype)) for c, t, raw in reader.messages(conns)]
+    assert len(msgs) == int(np.sum(keep))
+    ts = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in msgs])
+    np.testing.assert_allclose(ts, poses.timestamp[keep], atol=1e-6)
+    pos = np.array([[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z]
+                    for _, m in msgs])
+    np.testing.assert_allclose(pos, poses.position[keep], atol=1e-6)
+    quat = np.array([[m.pose.pose.orientation.x, m.pose.pose.orientation.y,
+                      m.pose.pose.orientation.z, m.pose.pose.orientation.w] for _, m in msgs])
+    np.testing.assert_allclose(np.abs(np.sum(quat * poses.quat_xyzw[keep], axis=1)), 1.0,
+                               atol=1e-6)
+    cov = np.array([np.asarray(m.pose.covariance).reshape(6, 6) for _, m in msgs])
+    assert poses.position_std is not None
+    np.testing.assert_allclose(np.sqrt(cov[:, [0, 1, 2], [0, 1, 2]]),
+                               poses.position_std[keep], rtol=1e-5, atol=1e-9)
+
+
+def test_cli_detector_auto_probes_the_default_model(drone_seq: Path, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """`--detector auto` uses the default model only when it finds the rendered objects, and
+    otherwise announces the oracle fallback loudly."""
+    from raptor.cli import main
+    from raptor.frontend.detect import default_model_path, make_detector
+    from raptor.pipeline.oracle import probe_detector
+
+    if not default_model_path().is_file():
+        pytest.skip("no default model installed")
+    probe = probe_detector(make_detector("default"), drone_seq)
+    assert probe.frames == 20 and 0 <= probe.found <= 20
+    # the oracle finds every fully visible object
+    assert probe_detector(oracle_detector(drone_seq), drone_seq).recall == 1.0  # type: ignore[arg-type]
+    rc = main(["track", str(drone_seq), "--out", str(tmp_path / "o"), "--detector", "auto",
+               "--no-init", "--no-eval"])
+    text = capsys.readouterr().out
+    assert rc == 0
+    if probe.recall >= 0.5:
+        assert "default model (auto" in text and "FALLING BACK" not in text
+    else:
+        assert "FALLING BACK TO THE ORACLE DETECTOR" in text and "ORACLE fallback" in text

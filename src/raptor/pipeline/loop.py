@@ -13,7 +13,11 @@ Per frame, for every live track:
 3. **Gate.** A box with a score of at least ``tracker_min_score`` is gated by the UKF (chi-square
    test on the squared Mahalanobis distance, 5 dof; edge z-tests): ``accepted`` updates the
    filter (status ``tracking``, source ``tracker``); a rejected box (outlier) or a low score puts
-   the track in *detection mode*; ``near_edge`` (may be truncated) does not update it.
+   the track in *detection mode*. ``near_edge`` (the *predicted* box comes within ``edge_z``
+   standard deviations of the border, so the object may not be fully in view) is decided on the
+   *measured* box (the truncated-box rule, :func:`measured_box_in_view`): the same z-tests with
+   the measurement noise ``R`` instead of ``S``; a box that passes is complete and updates the
+   filter, a box that touches the border may be cut and does not.
 
 **Detection** runs when a track is in detection mode, when there is no live track, and every
 ``redetect_period_s`` (drift correction and new objects). Detections pass the detection checks
@@ -37,11 +41,19 @@ filter are released, its rows get status ``lost`` (empty pose) until it is re-ac
 started on the pose's projected box), detection is disabled, and a lost track keeps following its
 tracker (it is never dropped).
 
+**Filter steps are the back-end's.** Each object's filter is built and advanced by the
+back-end's per-object logic (:class:`~raptor.pipeline.backend.BoxBackend`): the filter class
+(without ego poses a ``static`` class moves with ``constant_velocity`` and the camera's motion
+is added to the process noise), the world's up for the ``quadrotor`` dynamics, the upright
+prior. The loop only splits the step in two: predict (before the tracker, which needs the
+predicted box) and update (after it). The back-end's twin-lean (mirror) test is not run in the
+loop.
+
 **Ego motion.** With camera poses ``T_world_cam`` (a TUM trajectory), the filter tracks the object
 in a world-fixed frame: the prediction runs in the previous camera frame, which is fixed in the
-world, and the state is then re-expressed in the new one: ``p' = R p + t``, ``v' = R v``,
-``q' = q_R q``, ``w' = R w`` and ``P' = B P B^T`` with ``B = diag(R, R, R, R)`` and
-``(R, t) = T_cam'_cam``, so the dynamics model sees the object's motion, not the camera's.
+world, and the state is then re-expressed in the new one with
+:meth:`PoseUKF.transform_frame` (``T_cam'_cam = inv(T_world_cam') T_world_cam``; it also turns
+the symmetry reference), so the dynamics model sees the object's motion, not the camera's.
 """
 
 from __future__ import annotations
@@ -58,18 +70,12 @@ import numpy as np
 
 from raptor.camera import Camera
 from raptor.errors import InputError
-from raptor.filter import GateStatus, PoseUKF, UKFConfig, get_dynamics
+from raptor.filter import GateResult, GateStatus, PoseUKF, UKFConfig, edge_z_scores
 from raptor.frontend.detect import Detection, Detector, DetectorConfig
 from raptor.frontend.detect.checks import DetectionCheckConfig, check_detections
 from raptor.frontend.track import BoxTracker, TrackPrior, make_tracker
-from raptor.geometry import (
-    box_corners,
-    matrix_from_quat,
-    quat_from_matrix,
-    quat_multiply,
-    quat_normalize,
-)
-from raptor.io import BoxTable, PoseTable, TumTrajectory, read_tum
+from raptor.geometry import box_corners
+from raptor.io import BoxTable, PoseTable, TumTrajectory
 from raptor.objects import ObjectClass
 from raptor.pipeline.backend import (
     OUTCOME_INITIALISED,
@@ -78,8 +84,10 @@ from raptor.pipeline.backend import (
     STATUS_PREDICTED,
     STATUS_TRACKING,
     BackendConfig,
+    BoxBackend,
     FrameRecord,
     ObjectEstimate,
+    load_ego_trajectory,
 )
 from raptor.pipeline.sources import Frame, FrameSource, SkippedFrame
 from raptor.pipeline.timing import StageStats, StageTimer
@@ -101,6 +109,7 @@ __all__ = [
     "aabb_of_box",
     "detection_aabb",
     "load_ego_poses",
+    "measured_box_in_view",
 ]
 
 log = logging.getLogger(__name__)
@@ -380,48 +389,36 @@ def _box_xyxy(box: np.ndarray) -> np.ndarray:
     return np.array([c[:, 0].min(), c[:, 1].min(), c[:, 0].max(), c[:, 1].max()])
 
 
+def measured_box_in_view(
+    box: np.ndarray, meas_std: np.ndarray, camera: Camera, z_threshold: float,
+    margin_px: float = 0.0,
+) -> bool:
+    """Whether the *measured* angled box ``box (5,)`` is fully in view: the edge z-tests of
+    the paper (``sigma_u = sqrt(R_xx + R_ww / 4)``-style, :func:`raptor.filter.edge_z_scores`)
+    on the measured box with the measurement noise ``R = diag(meas_std (5,) ** 2)`` instead of
+    the prediction's ``S``; every z-score must reach ``z_threshold``.
+
+    Why: the paper's z-test on the predicted box asks whether the object is fully in view
+    *before* it is measured. When the filter is uncertain (after coasting, right after a
+    start), ``S`` is wide and the predicted box reaches the border with an object in the
+    middle of the image, so every box would be held back as possibly truncated and the track
+    would stall. Once a box is measured the question is whether *that* box is cut by the
+    border; a box cut by the border touches it, so it fails this test, while a complete box
+    well inside passes (whether it is the right object is the chi-square gate's job).
+    """
+    R = np.diag(np.asarray(meas_std, dtype=np.float64).reshape(5) ** 2)
+    z = edge_z_scores(np.asarray(box, dtype=np.float64).reshape(5), R, camera.width,
+                      camera.height, margin_px)
+    return bool(np.all(np.isfinite(z)) and float(z.min()) >= z_threshold)
+
+
 # -------------------------------------------------------------------------------- ego motion
 
 
 def load_ego_poses(path: str | Path) -> TumTrajectory:
-    """Camera poses ``T_world_cam`` from a TUM file (at least two poses)."""
-    traj = read_tum(path)
-    if len(traj) < 1:
-        raise InputError("the ego-pose file has no poses", Path(path))
-    if len(traj) > 1 and not np.all(np.diff(traj.timestamp) > 0):
-        raise InputError("ego-pose timestamps must strictly increase", Path(path))
-    return traj
-
-
-def _ego_at(traj: TumTrajectory, t: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(R_world_cam (3, 3), p_world_cam (3,))`` at time ``t`` (linear / slerp interpolation,
-    clamped at the ends)."""
-    ts = traj.timestamp
-    if len(ts) == 1 or t <= ts[0]:
-        return matrix_from_quat(traj.quat_xyzw[0]), traj.position[0].copy()
-    if t >= ts[-1]:
-        return matrix_from_quat(traj.quat_xyzw[-1]), traj.position[-1].copy()
-    i = int(np.searchsorted(ts, t, side="right")) - 1
-    a = (t - ts[i]) / (ts[i + 1] - ts[i])
-    p = (1 - a) * traj.position[i] + a * traj.position[i + 1]
-    q0, q1 = traj.quat_xyzw[i], traj.quat_xyzw[i + 1]
-    if float(q0 @ q1) < 0:
-        q1 = -q1
-    q = quat_normalize((1 - a) * q0 + a * q1)  # nlerp: frames are close together
-    return matrix_from_quat(q), p
-
-
-def _reexpress(ukf: PoseUKF, R: np.ndarray, t: np.ndarray) -> PoseUKF:
-    """The filter's state in a new camera frame (``x_new = R x_old + t``)."""
-    B = np.zeros((12, 12))
-    for k in range(4):
-        B[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = R
-    P = B @ ukf.covariance @ B.T
-    q = quat_multiply(quat_from_matrix(R), ukf.quaternion)
-    return PoseUKF(
-        ukf.obj, ukf.camera, R @ ukf.position + t, q, 0.5 * (P + P.T),
-        v=R @ ukf.velocity, w=R @ ukf.angular_velocity, config=ukf.config, dynamics=ukf.dynamics,
-    )
+    """Camera poses ``T_world_cam`` from a TUM file, validated (the back-end's reader:
+    :func:`raptor.pipeline.backend.load_ego_trajectory`)."""
+    return load_ego_trajectory(path)
 
 
 # -------------------------------------------------------------------------------- the loop
@@ -438,6 +435,7 @@ class _Track:
     mode: str = _MODE_TRACK
     rejections: int = 0
     last_box: np.ndarray | None = None
+    cam: tuple[np.ndarray, np.ndarray] | None = None  # (R_world_cam, p_world_cam) of the state
 
 
 TrackerFactory = Callable[[], BoxTracker]
@@ -494,9 +492,11 @@ class ImageLoop:
         self._init = init
         self._init_done: set[int] = set()
         self._ego = load_ego_poses(config.ego_poses) if config.ego_poses is not None else None
-        self._ego_prev: tuple[np.ndarray, np.ndarray] | None = None
-        dyn = config.backend.dynamics
-        self._dynamics = None if dyn is None else get_dynamics(dyn)
+        # the back-end owns the per-object filter logic (filter class without ego poses,
+        # quadrotor up direction, upright prior, frame change); the loop drives it in two halves
+        # (predict before the tracker, update after) through these helpers
+        self._backend = BoxBackend(camera, self.classes, config.backend, ego=self._ego)
+        self._cam_now: tuple[np.ndarray, np.ndarray] | None = None
         self._ukf_config = config.backend.ukf
         self._tracks: dict[int, _Track] = {}
         self._next_id = 0
@@ -518,8 +518,8 @@ class ImageLoop:
         }
 
     def _new_ukf_box(self, obj: ObjectClass, box: np.ndarray) -> PoseUKF:
-        return PoseUKF.from_box(obj, self.camera, box, config=self._ukf_config,
-                                dynamics=self._dynamics)
+        """A filter started from one angled box (Sec. 3.1), as the back-end starts one."""
+        return self._backend._from_box(obj, box)
 
     def _first_box(self, tracker: BoxTracker, image: np.ndarray, det: Detection) -> tuple[
         np.ndarray, float
@@ -533,18 +533,28 @@ class ImageLoop:
             box = np.array([a[0], a[1], a[2], a[3], 0.0])
         return box, float(det.score)
 
-    def _ego_step(self, t: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """``(R, t) = T_cam_now_cam_prev`` for this frame, or None without ego poses."""
-        if self._ego is None:
-            return None
-        R_wc, p_wc = _ego_at(self._ego, t)
-        prev = self._ego_prev
-        self._ego_prev = (R_wc, p_wc)
-        if prev is None:
-            return None
-        R0, p0 = prev
-        R = R_wc.T @ R0
-        return R, R_wc.T @ (p0 - p_wc)
+    def _predict(self, tr: _Track, t: float) -> None:
+        """Predict ``tr``'s filter to ``t`` and re-express it in this frame's camera frame.
+
+        The same per-object steps as :meth:`BoxBackend.step` before its update: the world's up
+        for dynamics that use it (``quadrotor``), the prediction in the previous camera frame,
+        :meth:`PoseUKF.transform_frame` with ``T_cam_now_cam_prev`` (ego poses), the upright
+        prior.
+        """
+        assert tr.ukf is not None
+        be = self._backend
+        cam_prev, cam_now = tr.cam, self._cam_now
+        dt = t - tr.t_filter
+        if dt > 0:
+            be._set_up_direction(tr.ukf, tr.obj, cam_prev)
+            tr.ukf.predict(dt)
+            tr.t_filter = t
+        if cam_now is not None:
+            if cam_prev is not None:
+                (R_old, p_old), (R_now, p_now) = cam_prev, cam_now
+                tr.ukf.transform_frame(R_now.T @ R_old, R_now.T @ (p_old - p_now))
+            tr.cam = cam_now
+        be._upright_ukf(tr.ukf, tr.obj, cam_now)
 
     def _start_from_init(self, frame: Frame) -> list[TrackEvent]:
         if self._init is None:
@@ -559,12 +569,12 @@ class ImageLoop:
             obj = self.classes.get(str(init.class_name[i]))
             if obj is None:
                 raise InputError(f"init.csv names unknown class {init.class_name[i]!r}")
-            ukf = PoseUKF.from_pose(obj, self.camera, np.asarray(init.position[i], float),
-                                    np.asarray(init.quat_xyzw[i], float),
-                                    config=self._ukf_config, dynamics=self._dynamics)
+            ukf = self._backend._from_pose(obj, np.asarray(init.position[i], float),
+                                           np.asarray(init.quat_xyzw[i], float))
             tracker = self._make_tracker()
             tracker.init(frame.image, ukf.predict_measurement().z_hat)
-            self._tracks[oid] = _Track(oid, obj, ukf, tracker, frame.timestamp, frame.timestamp)
+            self._tracks[oid] = _Track(oid, obj, ukf, tracker, frame.timestamp, frame.timestamp,
+                                       cam=self._cam_now)
             ev.append(TrackEvent(frame.index, oid, "started", "init.csv"))
         return ev
 
@@ -584,10 +594,10 @@ class ImageLoop:
         predicted: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
         t0 = clock()
+        self._cam_now = self._backend._camera_pose(t)
         init_events = self._start_from_init(frame)
         started_now = {ev.object_id for ev in init_events}
         events.extend(init_events)
-        ego = self._ego_step(t)
         # drop tracks that coasted too long (never in protocol mode)
         for tr in self._tracks.values():
             if tr.ukf is not None and not cfg.protocol and t - tr.t_confirmed > cfg.lost_after_s:
@@ -598,12 +608,7 @@ class ImageLoop:
         for oid, tr in self._tracks.items():
             if tr.ukf is None:
                 continue
-            dt = t - tr.t_filter
-            if dt > 0:
-                tr.ukf.predict(dt)
-                tr.t_filter = t
-            if ego is not None:
-                tr.ukf = _reexpress(tr.ukf, *ego)
+            self._predict(tr, t)
             pred = tr.ukf.predict_measurement()
             predicted[oid] = (pred.z_hat.copy(), pred.S.copy())
             status[oid] = STATUS_PREDICTED
@@ -810,11 +815,12 @@ class ImageLoop:
                 tr = max(lost, key=lambda x: x.t_confirmed)
                 tr.ukf, tr.tracker, tr.mode, tr.rejections = ukf, tracker, _MODE_TRACK, 0
                 tr.t_filter = tr.t_confirmed = t
+                tr.cam = self._cam_now
                 outcome, kind = OUTCOME_REINITIALISED, "reacquired"
             else:
                 oid = self._next_id
                 self._next_id += 1
-                tr = _Track(oid, obj, ukf, tracker, t, t)
+                tr = _Track(oid, obj, ukf, tracker, t, t, cam=self._cam_now)
                 self._tracks[oid] = tr
                 outcome, kind = OUTCOME_INITIALISED, "started"
             tr.last_box = box
@@ -854,6 +860,7 @@ class ImageLoop:
             if restart_filter or tr.rejections >= max(1, self.config.max_consecutive_rejections):
                 tr.ukf = self._new_ukf_box(tr.obj, box)
                 tr.t_filter = t
+                tr.cam = self._cam_now
                 tr.rejections = 0
                 outcome, updated = OUTCOME_REINITIALISED, True
                 events.append(TrackEvent(fi, tr.object_id, "reinitialised",
@@ -869,18 +876,20 @@ class ImageLoop:
                                              SOURCE_DETECTOR, outcome, updated)
         return events
 
-    def _gated_update(self, ukf: PoseUKF, box: np.ndarray) -> Any:
-        """Gate and apply ``box``. A ``near_edge`` outcome (the *predicted* box may reach the
-        border, e.g. when the prediction is uncertain) still updates when the *measured* box
-        lies inside the image by ``edge_margin_px``: the box seen in the image is complete."""
+    def _gated_update(self, ukf: PoseUKF, box: np.ndarray) -> GateResult:
+        """Gate and apply ``box`` with the truncated-box rule (see :func:`measured_box_in_view`).
+
+        The filter's gate runs the paper's edge z-tests on the *predicted* box and ``S``. A
+        ``near_edge`` outcome (inside the chi-square gate) is re-tested on the *measured* box
+        with the measurement noise ``R``: when that box is fully in view by the same z
+        threshold, the object is not truncated and the box updates the filter; otherwise (the
+        box touches the border, so it may be cut) it does not.
+        """
         g = ukf.update(box)
         if g.status is GateStatus.NEAR_EDGE and not g.updated:
-            m = max(1.0, float(self._ukf_config.edge_margin_px))
-            c = box_corners(np.asarray(box, float))
-            inside = (c[:, 0].min() >= m and c[:, 1].min() >= m
-                      and c[:, 0].max() <= self.camera.width - 1 - m
-                      and c[:, 1].max() <= self.camera.height - 1 - m)
-            if inside:
+            cfg = self._ukf_config
+            if measured_box_in_view(box, np.asarray(ukf.obj.noise.meas_std, float), self.camera,
+                                    cfg.edge_z, cfg.edge_margin_px):
                 g = ukf.update(box, force=True)
         return g
 

@@ -17,15 +17,16 @@ one (``raptor track --detector oracle`` does this with the tracked sequence).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from raptor.errors import InputError
-from raptor.frontend.detect import Detection, DetectorConfig, register_detector
+from raptor.frontend.detect import Detection, Detector, DetectorConfig, register_detector
 from raptor.io import read_gt_boxes
 
-__all__ = ["ORACLE_NAME", "OracleDetector", "oracle_detector"]
+__all__ = ["ORACLE_NAME", "DetectorProbe", "OracleDetector", "oracle_detector", "probe_detector"]
 
 #: Registry name of the oracle detector.
 ORACLE_NAME = "oracle"
@@ -83,6 +84,83 @@ def oracle_detector(sequence_root: str | Path, min_visible: float = 0.5) -> Orac
             "(raptor simulate --render)", path,
         )
     return OracleDetector(path, min_visible=min_visible)
+
+
+@dataclass(frozen=True)
+class DetectorProbe:
+    """How well a detector finds a rendered sequence's objects (:func:`probe_detector`).
+
+    Attributes:
+        frames: frames probed (fully visible objects only).
+        found: of those, frames where the detector returned a box of the object's class with
+            IoU >= ``iou`` against the visible silhouette's box.
+        recall: ``found / frames`` (NaN without frames).
+        iou: the IoU threshold used.
+    """
+
+    frames: int
+    found: int
+    recall: float
+    iou: float
+
+
+def _iou_xyxy(a: np.ndarray, b: np.ndarray) -> float:
+    """IoU of two inclusive pixel boxes ``[x0, y0, x1, y1]``."""
+    iw = min(a[2], b[2]) - max(a[0], b[0]) + 1.0
+    ih = min(a[3], b[3]) - max(a[1], b[1]) + 1.0
+    if iw <= 0 or ih <= 0:
+        return 0.0
+    inter = iw * ih
+    area_a = (a[2] - a[0] + 1.0) * (a[3] - a[1] + 1.0)
+    area_b = (b[2] - b[0] + 1.0) * (b[3] - b[1] + 1.0)
+    return float(inter / (area_a + area_b - inter))
+
+
+def probe_detector(
+    detector: Detector,
+    sequence_root: str | Path,
+    max_frames: int = 20,
+    iou: float = 0.5,
+    min_visible: float = 0.99,
+) -> DetectorProbe:
+    """Run ``detector`` on up to ``max_frames`` frames (evenly spread) of a rendered sequence in
+    which an object is fully visible and count the frames where it finds that object (same
+    class, IoU >= ``iou`` with gt_boxes.csv's box). Used to decide whether a real detector is
+    good enough for a demonstration run, or the oracle must stand in (and say so).
+
+    Raises:
+        InputError: the sequence has no gt_boxes.csv or images.
+    """
+    from raptor.io import load_sequence
+    from raptor.pipeline.sources import read_image
+
+    root = Path(sequence_root)
+    path = root / "gt_boxes.csv"
+    if not path.is_file():
+        raise InputError("probing a detector needs the rendered sequence's gt_boxes.csv", path)
+    table = read_gt_boxes(path)
+    seq = load_sequence(root, require_images=True)
+    assert seq.image_paths is not None
+    rows = np.flatnonzero(table.visible >= min_visible)
+    if len(rows) > max_frames:
+        rows = rows[np.linspace(0, len(rows) - 1, max_frames).round().astype(int)]
+    frames = found = 0
+    for i in rows.tolist():
+        f = int(table.frame[i])
+        if not 0 <= f < len(seq.image_paths):
+            continue
+        image, _ = read_image(seq.image_paths[f])
+        if image is None:
+            continue
+        frames += 1
+        set_frame = getattr(detector, "set_frame", None)
+        if callable(set_frame):  # as the loop does (the oracle needs it)
+            set_frame(f, float(seq.frames.timestamp[f]) if f < len(seq.frames.timestamp) else 0.0)
+        cls, gt = str(table.class_name[i]), np.asarray(table.aabb[i], float)
+        if any(d.class_name == cls and _iou_xyxy(np.asarray(d.box_xyxy, float), gt) >= iou
+               for d in detector.detect(image)):
+            found += 1
+    return DetectorProbe(frames, found, found / frames if frames else float("nan"), iou)
 
 
 def _factory(config: DetectorConfig) -> OracleDetector:
