@@ -13,13 +13,13 @@ pytest.importorskip("pyrender")
 
 from raptor.camera import Camera
 from raptor.geometry import matrix_from_quat, min_area_rect, quat_from_rotvec
+from raptor.io import read_gt_boxes
 from raptor.objects import ObjectClass, builtin_classes
 from raptor.sim.meshes import PROCEDURAL_CLASSES, class_mesh
 from raptor.sim.render import (
     GT_BOX_COLUMNS,
     FrameRenderer,
     RenderConfig,
-    read_gt_boxes,
     render_sequence,
     silhouette_boxes,
 )
@@ -54,6 +54,15 @@ def _hull_distance(a: np.ndarray, b: np.ndarray) -> float:
     d1 = max(abs(cv2.pointPolygonTest(hb, tuple(map(float, p[0])), True)) for p in ha)
     d2 = max(abs(cv2.pointPolygonTest(ha, tuple(map(float, p[0])), True)) for p in hb)
     return float(max(d1, d2))
+
+
+def _inside_box(box: np.ndarray, pts: np.ndarray, tol: float) -> bool:
+    """Whether every point (n, 2) lies inside the angled box (5,), to within ``tol`` px."""
+    a = box[4]
+    d = pts - box[:2]
+    s = np.abs(d @ np.array([np.cos(a), np.sin(a)]))
+    t = np.abs(d @ np.array([-np.sin(a), np.cos(a)]))
+    return bool(np.all(s <= box[2] / 2 + tol) and np.all(t <= box[3] / 2 + tol))
 
 
 def _mask_corners(mask: np.ndarray) -> np.ndarray:
@@ -214,7 +223,15 @@ def test_rendered_sequence_files_and_determinism(tmp_path: Path) -> None:
         sb = silhouette_boxes(mask)
         assert sb is not None
         np.testing.assert_array_equal(sb.aabb, gt.aabb[k])
-        np.testing.assert_allclose(sb.box, gt.box[k], atol=1e-3)
+        if gt.visible[k] < 1.0:  # partly visible: the mask's estimate
+            np.testing.assert_allclose(sb.box, gt.box[k], atol=1e-3)
+        else:  # wholly visible: the exact outline's box holds every mask pixel centre, and
+            # the mask's estimate has about its area (not its angle: a near-square outline has
+            # min-area boxes of nearly equal area at quite different angles)
+            v, u = np.nonzero(mask)
+            assert _inside_box(gt.box[k], np.stack([u, v], 1).astype(float), tol=0.05)
+            perimeter = 2.0 * gt.box[k, 2:4].sum()
+            assert abs(sb.box[2] * sb.box[3] - gt.box[k, 2] * gt.box[k, 3]) <= 0.6 * perimeter
         assert 0.0 < gt.visible[k] <= 1.0
 
 
@@ -306,3 +323,69 @@ def test_cli_render(tmp_path: Path) -> None:
     assert (out / "boxes.csv").exists() and (out / "gt_boxes.csv").exists()
     assert len(list((out / "images").glob("*.png"))) == 3
     assert main(["simulate", "--dataset", "yolo", "--out", str(tmp_path / "x")]) == 2
+
+
+def _random_poses(cls: ObjectClass, cam: Camera, n: int, seed: int) -> list[np.ndarray]:
+    """n random orientations, each at a distance where the points' box is 40 to 80 px long."""
+    rng = np.random.default_rng(seed)
+    out: list[np.ndarray] = []
+    while len(out) < n:
+        rv = rng.normal(size=3)
+        rv *= rng.uniform(0.0, np.pi) / np.linalg.norm(rv)
+        T = _pose(tuple(rv), (0.0, 0.0, 1.0))  # type: ignore[arg-type]
+        long_px = min_area_rect(cam.project(cls.points @ T[:3, :3].T + T[:3, 3]))[2:4].max()
+        z = long_px / rng.uniform(40.0, 80.0)
+        T[:3, 3] = (rng.uniform(-0.1, 0.1) * z, rng.uniform(-0.1, 0.1) * z, z)
+        if cam.in_image(cam.project(class_mesh(cls).vertices_obj @ T[:3, :3].T + T[:3, 3]),
+                        margin=2.0).all():
+            out.append(T)
+    return out
+
+
+@pytest.mark.parametrize("name", PROCEDURAL_CLASSES)
+def test_rendered_outline_matches_class_points(name: str) -> None:
+    """Meshes vs class points, and the mask's half-pixel convention: over random views with the
+    object 40 to 80 px long, the median ratio of the rendered silhouette's min-area box sides to
+    the projected points' box sides (w/pw, h/ph) is 1 to within 3 %, and that of the mesh's exact
+    outline to within 1 %.
+
+    Tolerances: the mask samples the outline at pixel centres, so its box is uncertain by about
+    +-0.5 px per side (1.2 to 2.5 % of 40 to 80 px; the median over views halves the spread but not
+    the bias of the convention, which is about +0.3 px); the meshes' outlines differ from the
+    points' by at most 0.5 % (the camera's lens, the laptop's lid thickness). The earlier meshes
+    failed this: the camera's outline was 10 % and the bottle's 6 to 8 % smaller than its points'.
+    """
+    cam = _camera()
+    cls = builtin_classes()[name]
+    mesh = class_mesh(cls)
+    ratios_mask, ratios_exact = [], []
+    with FrameRenderer(cam, [mesh], _empty_scene()) as r:
+        for T in _random_poses(cls, cam, 8, seed=PROCEDURAL_CLASSES.index(name)):
+            pbox = min_area_rect(cam.project(cls.points @ T[:3, :3].T + T[:3, 3]))
+            exact = min_area_rect(cam.project(mesh.vertices_obj @ T[:3, :3].T + T[:3, 3]))
+            sb = silhouette_boxes(r.render(np.eye(4), T[None]).masks[0])
+            assert sb is not None
+            ratios_mask.append(np.sort(sb.box[2:4]) / np.sort(pbox[2:4]))
+            ratios_exact.append(np.sort(exact[2:4]) / np.sort(pbox[2:4]))
+    med_mask = np.median(ratios_mask, axis=0)
+    med_exact = np.median(ratios_exact, axis=0)
+    np.testing.assert_allclose(med_mask, 1.0, atol=0.03, err_msg=f"mask {med_mask}")
+    np.testing.assert_allclose(med_exact, 1.0, atol=0.01, err_msg=f"exact {med_exact}")
+    # the mesh's outline lies within the points' hull (meshes built on the rings and corners)
+    assert np.all(np.asarray(ratios_exact) <= 1.0 + 0.02)
+
+
+@pytest.mark.parametrize("name", ["quadrotor", "bottle", "can"])
+def test_symmetric_meshes_are_the_points_cylinder(name: str) -> None:
+    """A symmetric class's mesh is built on the points' 16-point rings: its outline is the
+    cylinder's at every view (the min-area boxes of the projected mesh hull and points agree)."""
+    cls = builtin_classes()[name]
+    mesh = class_mesh(cls)
+    rng = np.random.default_rng(3)
+    rot = matrix_from_quat(quat_from_rotvec(rng.normal(size=(50, 3))))
+    p = np.array([0.0, 0.0, 1.0])
+    uv_m = (mesh.vertices_obj @ rot.transpose(0, 2, 1) + p)
+    uv_p = (cls.points @ rot.transpose(0, 2, 1) + p)
+    bm = min_area_rect(uv_m[..., :2] / uv_m[..., 2:] * 500.0)
+    bp = min_area_rect(uv_p[..., :2] / uv_p[..., 2:] * 500.0)
+    np.testing.assert_allclose(bm[:, 2] * bm[:, 3], bp[:, 2] * bp[:, 3], rtol=2e-3)

@@ -50,14 +50,9 @@ import numpy as np
 
 from raptor.errors import RaptorError, require
 from raptor.geometry import canonical_box, matrix_from_quat, min_area_rect
+from raptor.io import GT_BOXES_COLUMNS as GT_BOX_COLUMNS
 from raptor.sim.meshes import ColoredMesh, class_mesh
 from raptor.sim.scene import SceneConfig, SceneMesh, StaticScene, build_scene
-
-#: Columns of gt_boxes.csv, in order.
-GT_BOX_COLUMNS: tuple[str, ...] = (
-    "frame", "object_id", "class", "visible", "x0", "y0", "x1", "y1",
-    "cx", "cy", "w", "h", "angle", "pcx", "pcy", "pw", "ph", "pangle",
-)
 
 _ZNEAR = 0.02
 _ZFAR = 200.0
@@ -166,36 +161,54 @@ class RenderedFrame:
 @dataclass(frozen=True)
 class SilhouetteBoxes:
     """Boxes of one visible silhouette: aabb (4,) [x0, y0, x1, y1] inclusive pixels and box (5,)
-    min-area angled box [cx, cy, w, h, angle] (canonical) around the covered pixel squares."""
+    min-area angled box [cx, cy, w, h, angle] (canonical) of the silhouette's continuous outline,
+    estimated from the mask (see :func:`silhouette_boxes`)."""
 
     aabb: np.ndarray
     box: np.ndarray
 
 
+#: How far (px) the outline of a silhouette lies, on average, beyond the centres of its boundary
+#: pixels: a pixel is in the mask when its centre is inside the shape, so an edge along a pixel
+#: row or column lies half a pixel out from the last centres.
+HALF_PIXEL = 0.5
+
+
 def silhouette_boxes(mask: np.ndarray) -> SilhouetteBoxes | None:
     """Axis-aligned and min-area boxes of a (H, W) bool mask; None when the mask is empty.
 
-    The angled box encloses the mask's pixels as unit squares (the corners of the boundary pixels,
-    ``(u +- 0.5, v +- 0.5)``): for a silhouette edge this is where the rasteriser's coverage test
-    puts it on average, so it matches the min-area box of the projected geometry without a bias.
+    The angled box estimates the min-area box of the continuous outline whose pixel-centre
+    samples the mask holds: ``cv2.minAreaRect`` of the boundary pixels' centres, each side moved
+    out by :data:`HALF_PIXEL` (w + 1, h + 1; the contour expanded by half a pixel). A rasteriser
+    covers a pixel when its centre is inside the shape, so the centres' box is about 1 px short of
+    the outline's (exactly on average for edges along the pixel grid; tilted edges and corners
+    leave the extreme centres nearer the outline, so the estimate is up to ~0.5 px long there).
+    The axis-aligned box is the inclusive range of mask pixel indices.
     """
     m = np.ascontiguousarray(mask, dtype=np.uint8)
     contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
         return None
-    pts = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float64)
+    pts = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float32)
     x0, y0 = pts.min(axis=0)
     x1, y1 = pts.max(axis=0)
-    offsets = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
-    corners = (pts[:, None, :] + offsets[None]).reshape(-1, 2).astype(np.float32)
-    (cx, cy), (w, h), deg = cv2.minAreaRect(corners)
-    box = canonical_box(np.array([cx, cy, w, h, np.deg2rad(deg)]))
+    (cx, cy), (w, h), deg = cv2.minAreaRect(pts)
+    pad = 2.0 * HALF_PIXEL
+    box = canonical_box(np.array([cx, cy, w + pad, h + pad, np.deg2rad(deg)]))
     return SilhouetteBoxes(np.array([x0, y0, x1, y1], dtype=np.int64), box)
 
 
-# --------------------------------------------------------------------------------------------
-# the frame renderer
-# --------------------------------------------------------------------------------------------
+def outline_hull_obj(mesh: ColoredMesh) -> np.ndarray:
+    """(n, 3) vertices of the convex hull of a mesh (object frame): the projection of their hull
+    is the hull of the mesh's projected outline (every point in front of the camera)."""
+    from scipy.spatial import ConvexHull
+
+    v = np.unique(np.asarray(mesh.vertices_obj, float), axis=0)
+    try:
+        out: np.ndarray = v[ConvexHull(v).vertices]
+    except Exception:  # degenerate (flat) mesh: keep every vertex
+        out = v
+    return out
 
 
 def _pose_matrix(p: np.ndarray, q_xyzw: np.ndarray) -> np.ndarray:
@@ -668,7 +681,11 @@ def render_sequence(
 
     Writes images/000000.png (or .jpg) ..., gt_boxes.csv (:data:`GT_BOX_COLUMNS`; one row per
     frame and object that is at least partly visible) and, with ``config.masks``,
-    masks/<frame>_<id>.png. The other sequence files (camera.yaml, gt.csv, ...) are written by
+    masks/<frame>_<id>.png. The angled box ``cx..angle`` of a silhouette that is wholly visible
+    (``visible == 1`` and its outline inside the image) is the exact min-area box of the mesh's
+    projected outline (the hull of its projected vertices); of a partly visible one, the mask's
+    estimate (:func:`silhouette_boxes`: boundary pixel centres expanded by half a pixel). The
+    other sequence files (camera.yaml, gt.csv, ...) are written by
     :func:`write_rendered_sequence`. Deterministic for the scenario's seed.
     """
     out = Path(out)
@@ -695,11 +712,14 @@ def render_sequence(
     min_vis: dict[int, float] = {}
     cam = scenario.camera
     uv_points = []
+    uv_outline = []
     for i, o in enumerate(scenario.objects):
         p, q = scenario.poses_cam_obj(i)
+        R = matrix_from_quat(q)
         pts = np.asarray(scenario.classes[o.class_name].points, float)
-        cam_pts = np.einsum("mij,nj->mni", matrix_from_quat(q), pts) + p[:, None, :]
-        uv_points.append(cam.project(cam_pts))  # (m, n, 2), NaN behind the camera
+        uv_points.append(cam.project(np.einsum("mij,nj->mni", R, pts) + p[:, None, :]))
+        hull = outline_hull_obj(meshes[i])  # (m, n, 2) below; NaN behind the camera
+        uv_outline.append(cam.project(np.einsum("mij,nj->mni", R, hull) + p[:, None, :]))
     frames: Iterable[int] = range(m)
     if progress is not None:
         frames = progress(range(m), m)
@@ -728,6 +748,11 @@ def render_sequence(
                 sb = silhouette_boxes(fr.masks[i]) if fr.visible[i] > 0 else None
                 if sb is None:
                     continue
+                box = sb.box
+                outline = uv_outline[i][f]
+                if fr.visible[i] >= 1.0 and cam.in_image(outline).all():
+                    # the whole silhouette is visible: the box of its exact outline
+                    box = canonical_box(min_area_rect(outline))
                 uv = uv_points[i][f]
                 if np.all(np.isfinite(uv)):
                     pbox = min_area_rect(uv)
@@ -735,7 +760,7 @@ def render_sequence(
                     pbox = np.full(5, np.nan)
                 vis = float(fr.visible[i])
                 rows.append([f, o.object_id, o.class_name, f"{vis:.4f}",
-                             *(int(x) for x in sb.aabb), *(_fmt(x) for x in sb.box),
+                             *(int(x) for x in sb.aabb), *(_fmt(x) for x in box),
                              *(_fmt(x) for x in pbox)])
                 min_vis[o.object_id] = min(min_vis.get(o.object_id, 1.0), vis)
                 if vis < 0.99 and cam.in_image(uv).all():
@@ -754,54 +779,6 @@ def render_sequence(
 
 def _fmt(x: float) -> str:
     return "" if not np.isfinite(x) else f"{float(x):.4f}"
-
-
-@dataclass(frozen=True)
-class GtBoxTable:
-    """gt_boxes.csv content: frame, object_id (r,) int64; class_name (r,) str; visible (r,);
-    aabb (r, 4) inclusive pixels; box (r, 5) silhouette min-area box; pbox (r, 5) projected-points
-    min-area box (NaN when a point is behind the camera)."""
-
-    frame: np.ndarray
-    object_id: np.ndarray
-    class_name: np.ndarray
-    visible: np.ndarray
-    aabb: np.ndarray
-    box: np.ndarray
-    pbox: np.ndarray
-
-
-def read_gt_boxes(path: str | Path) -> GtBoxTable:
-    """Read a gt_boxes.csv written by :func:`render_sequence`."""
-    from raptor.errors import InputError
-
-    path = Path(path)
-    if not path.is_file():
-        raise InputError("missing file", path)
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None or tuple(header[: len(GT_BOX_COLUMNS)]) != GT_BOX_COLUMNS:
-            raise InputError(f"expected columns {','.join(GT_BOX_COLUMNS)}", path, 1)
-        rows = list(reader)
-
-    def num(s: str) -> float:
-        return float(s) if s != "" else float("nan")
-
-    try:
-        data = np.array([[num(x) for j, x in enumerate(r) if j != 2] for r in rows],
-                        dtype=float).reshape(len(rows), len(GT_BOX_COLUMNS) - 1)
-    except ValueError as exc:
-        raise InputError(f"bad number: {exc}", path) from exc
-    return GtBoxTable(
-        frame=data[:, 0].astype(np.int64),
-        object_id=data[:, 1].astype(np.int64),
-        class_name=np.array([r[2] for r in rows], dtype=object),
-        visible=data[:, 2],
-        aabb=data[:, 3:7].astype(np.int64),
-        box=data[:, 7:12],
-        pbox=data[:, 12:17],
-    )
 
 
 def write_rendered_sequence(
