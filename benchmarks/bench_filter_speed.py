@@ -14,12 +14,14 @@ import numpy as np
 
 from raptor.camera import Camera
 from raptor.filter import PoseUKF, UKFConfig
+from raptor.filter.init import upright_quaternion
 from raptor.geometry import (
     box_mean,
     box_residual,
     matrix_from_quat,
     min_area_rect,
     quat_from_rotvec,
+    quat_multiply,
     transform_points,
 )
 from raptor.objects import builtin_classes
@@ -33,17 +35,32 @@ def _true_box(obj, cam: Camera, p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return min_area_rect(cam.project(transform_points(p, q, obj.points)))
 
 
+def _view(obj, upright: bool) -> np.ndarray:
+    """Orientation the timed objects are seen in (before a random 0.3 rad perturbation):
+    upright (the class's up axis along camera -y, as the drone scenario sees a quadrotor) or the
+    identity (a quadrotor then shows its near-round top: the box angle is ill-conditioned and the
+    progressive update runs several steps a frame)."""
+    return upright_quaternion(obj) if upright else np.array([0.0, 0.0, 0.0, 1.0])
+
+
 def _time_raptor(
-    obj, cam: Camera, n_objects: int, steps: int, backend: str, ego: bool = False
+    obj,
+    cam: Camera,
+    n_objects: int,
+    steps: int,
+    backend: str,
+    ego: bool = False,
+    upright: bool = True,
 ) -> np.ndarray:
     """Per-object seconds of predict + update (with ``ego``: + ``transform_frame`` with a small
     camera motion + ``update_upright``, what the runner does per frame with camera poses)."""
     rng = np.random.default_rng(0)
     filters, boxes = [], []
+    q_view = _view(obj, upright)
     for i in range(n_objects):
         # same depth and a similar view for every object, so 10 objects do 10x the same work
         p = np.array([0.1 * (i % 5) - 0.2, 0.1 * (i // 5) - 0.05, 3.0])
-        q = quat_from_rotvec(rng.normal(size=3) * 0.3)
+        q = quat_multiply(quat_from_rotvec(rng.normal(size=3) * 0.3), q_view)
         filters.append(
             PoseUKF.from_pose(
                 obj, cam, p, q, config=UKFConfig(backend=backend), pos_std=0.05, rot_std=0.05
@@ -99,7 +116,7 @@ def _time_filterpy(obj, cam: Camera, steps: int) -> np.ndarray:
         residual_z=lambda a, b: box_residual(a, b),
     )  # fmt: skip
     rng = np.random.default_rng(0)
-    q = quat_from_rotvec(rng.normal(size=3) * 0.3)
+    q = quat_multiply(quat_from_rotvec(rng.normal(size=3) * 0.3), _view(obj, True))
     from scipy.spatial.transform import Rotation
 
     e = Rotation.from_quat(q).as_euler("xyz")
@@ -134,31 +151,35 @@ def main() -> None:
         r1 = _time_raptor(obj, cam, 1, args.steps, "numba")
         r10 = _time_raptor(obj, cam, 10, max(args.steps // 10, 50), "numba")
         re = _time_raptor(obj, cam, 1, args.steps, "numba", ego=True)
+        rt = _time_raptor(obj, cam, 1, args.steps, "numba", upright=False)
         rn = _time_raptor(obj, cam, 1, max(args.steps // 10, 50), "numpy")
         fp = _time_filterpy(obj, cam, max(args.steps // 10, 50))
         med = {
             k: float(np.median(v)) * 1e6
-            for k, v in {"r1": r1, "r10": r10, "re": re, "rn": rn, "fp": fp}.items()
+            for k, v in {"r1": r1, "r10": r10, "re": re, "rt": rt, "rn": rn, "fp": fp}.items()
         }
         p90 = {
             k: float(np.percentile(v, 90)) * 1e6
-            for k, v in {"r1": r1, "r10": r10, "re": re, "rn": rn, "fp": fp}.items()
+            for k, v in {"r1": r1, "r10": r10, "re": re, "rt": rt, "rn": rn, "fp": fp}.items()
         }
         rows.append((name, len(obj.points), med, p90))
     print(
         "| class (points) | raptor numba, 1 object | raptor numba, 10 objects (per object) | "
-        "raptor numba + ego step (transform_frame + upright) | raptor numpy path | "
-        "filterpy UKF (Euler) | filterpy / raptor |"
+        "raptor numba + ego step (transform_frame + upright) | raptor numba, 1 object, "
+        "identity view | raptor numpy path | filterpy UKF (Euler) | filterpy / raptor |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for name, n, med, p90 in rows:
         print(
             f"| {name} ({n}) | {med['r1']:.1f} (p90 {p90['r1']:.1f}) | {med['r10']:.1f} "
             f"(x{med['r10'] * 10 / med['r1']:.1f} for 10) | {med['re']:.1f} (p90 {p90['re']:.1f}) "
-            f"| {med['rn']:.0f} | {med['fp']:.0f} | "
+            f"| {med['rt']:.1f} (p90 {p90['rt']:.1f}) | {med['rn']:.0f} | {med['fp']:.0f} | "
             f"{med['fp'] / med['r1']:.0f}x |"
         )
-    print("\nmedian microseconds per predict + update and object (p90 in brackets)")
+    print(
+        "\nmedian microseconds per predict + update and object (p90 in brackets); objects seen "
+        "upright (class up axis along camera -y) unless 'identity view'"
+    )
 
 
 if __name__ == "__main__":

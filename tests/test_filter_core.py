@@ -376,3 +376,70 @@ def test_shape_angle_gain_inflates_the_angle_variance_of_near_square_boxes() -> 
     R = np.square(obj.noise.meas_std)
     expected = min((R[2] + R[3]) / (w - h) ** 2, (np.pi / 4) ** 2)
     assert S44[1] - S44[0] == pytest.approx(expected, rel=1e-9)
+
+
+def test_shape_angle_gain_comes_from_the_class_unless_overridden() -> None:
+    from dataclasses import replace
+
+    from raptor.filter import PoseUKF, UKFConfig
+
+    base = CLASSES["camera"]
+    S44 = {}
+    for cls_gain, cfg_gain in ((0.0, None), (1.0, None), (1.0, 0.0), (0.0, 1.0)):
+        obj = replace(base, noise=replace(base.noise, shape_angle_gain=cls_gain))
+        f = PoseUKF.from_pose(obj, camera(), [0.0, 0.0, 1.0], np.array([0.0, 0.0, 0.0, 1.0]),
+                              config=UKFConfig(shape_angle_gain=cfg_gain), pos_std=0.01,
+                              rot_std=0.02)
+        S44[(cls_gain, cfg_gain)] = float(f.predict_measurement().S[4, 4])
+    assert S44[(1.0, None)] > S44[(0.0, None)]
+    assert S44[(1.0, 0.0)] == S44[(0.0, None)]  # the config overrides the class
+    assert S44[(0.0, 1.0)] == S44[(1.0, None)]
+
+
+def test_compiled_rectangle_does_not_depend_on_the_starting_order() -> None:
+    """min_area_rect_buf sorts from the given permutation (the previous sigma point's order):
+    any permutation gives the same rectangle, equal to cv2.minAreaRect's."""
+    rng = np.random.default_rng(7)
+    for trial in range(50):
+        n = int(rng.integers(3, 40))
+        pts = rng.normal(size=(n, 2)) * [80.0, 30.0] + 300.0
+        if trial % 5 == 0:
+            pts = np.round(pts)  # ties in u
+        ref = np.empty(5)
+        K.min_area_rect_buf(pts, ref, np.arange(n), np.empty((2, 3 * n + 3)))
+        for _ in range(3):
+            out = np.empty(5)
+            order = rng.permutation(n).astype(np.int64)
+            K.min_area_rect_buf(pts, out, order, np.empty((2, 3 * n + 3)))
+            np.testing.assert_allclose(out, ref, rtol=0, atol=1e-9)
+            np.testing.assert_array_equal(np.sort(order), np.arange(n))
+            assert np.all(np.diff(pts[order, 0]) >= 0)
+        (cx, cy), (w, h), _ = cv2.minAreaRect(pts.astype(np.float32))
+        assert ref[0] == pytest.approx(cx, abs=1e-2) and ref[1] == pytest.approx(cy, abs=1e-2)
+        assert sorted((ref[2], ref[3])) == pytest.approx(sorted((w, h)), abs=2e-2)
+
+
+def test_gate_status_kernel_matches_the_numpy_gate() -> None:
+    from raptor.filter import GateStatus, PoseUKF, UKFConfig
+
+    obj = CLASSES["quadrotor"]
+    rng = np.random.default_rng(3)
+    seen = set()
+    for k in range(40):
+        p = np.array([rng.uniform(-1.5, 1.5), rng.uniform(-1.0, 1.0), 3.0])
+        fs = [PoseUKF.from_pose(obj, camera(), p, np.array([0.0, 0.0, 0.0, 1.0]),
+                                config=UKFConfig(backend=b), pos_std=0.05, rot_std=0.05)
+              for b in ("numba", "numpy")]
+        z = fs[1].predict_measurement().z_hat + rng.normal(size=5) * [6, 6, 3, 3, 0.05]
+        if k % 3 == 1:
+            z[0] += 80.0  # far outside the gate
+        if k % 10 == 0:
+            z[2] = -1.0
+        res = [f.gate(z) for f in fs]
+        assert res[0].status is res[1].status
+        seen.add(res[0].status)
+        if res[0].status is not GateStatus.REJECTED_INVALID:
+            assert res[0].d2 == pytest.approx(res[1].d2, rel=1e-7)
+            np.testing.assert_allclose(res[0].residual, res[1].residual, atol=1e-7)
+            np.testing.assert_allclose(res[0].edge_z, res[1].edge_z, rtol=1e-6)
+    assert {GateStatus.ACCEPTED, GateStatus.REJECTED_OUTLIER, GateStatus.REJECTED_INVALID} <= seen

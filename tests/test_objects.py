@@ -269,7 +269,9 @@ def test_save_load_round_trip(tmp_path: Path) -> None:
         np.array([[-0.1, -0.05, -0.2], [0.1, -0.05, -0.2], [0.0, 0.05, 0.2], [0.03, 0.0, 0.1]]),
         up="-y",
         dynamics="heading",
-        noise=FilterNoise(meas_std=(1.5, 1.5, 2.5, 2.5, 0.03), accel_std=0.123456789),
+        noise=FilterNoise(
+            meas_std=(1.5, 1.5, 2.5, 2.5, 0.03), accel_std=0.123456789, shape_angle_gain=0.75
+        ),
         mesh=str(tmp_path / "wedge.obj"),
     )
     odd = ObjectClass.from_size("odd", (0.1, 0.3, 0.2), "x", aspect_ratio=(0.25, 4.0))
@@ -449,3 +451,25 @@ def test_cli_classes_with_objects_file(tmp_path: Path, capsys: pytest.CaptureFix
     bad = _write(tmp_path, "classes:\n  a:\n    size: [0, 1, 1]\n")
     assert cli_main(["classes", "--objects", str(bad)]) == 2
     assert "line 3" in capsys.readouterr().err
+
+
+def test_shape_angle_gain_per_class(tmp_path: Path) -> None:
+    lib = builtin_classes()
+    # round tabletop classes inflate the angle variance of near-square boxes, the quadrotor not
+    assert lib["bowl"].noise.shape_angle_gain == 1.0
+    assert lib["quadrotor"].noise.shape_angle_gain == 0.0
+    p = _write(
+        tmp_path,
+        """\
+classes:
+  round_drone:
+    base: quadrotor
+    noise:
+      shape_angle_gain: 0.5
+""",
+    )
+    drone = load_objects(p)["round_drone"]
+    assert drone.noise.shape_angle_gain == 0.5
+    assert drone.noise.accel_std == lib["quadrotor"].noise.accel_std
+    with pytest.raises(ValueError):
+        FilterNoise(shape_angle_gain=-1.0)

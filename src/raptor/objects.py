@@ -113,6 +113,12 @@ class FilterNoise:
         init_vel_std: std-dev of the initial linear velocity, m/s (per axis).
         init_rot_std: std-dev of the initial orientation, rad (rotation vector, per axis).
         init_angvel_std: std-dev of the initial angular velocity, rad/s (per axis).
+        shape_angle_gain: extra angle variance of near-square boxes, dimensionless: the filter
+            adds ``shape_angle_gain (std_w^2 + std_h^2) / (w - h)^2`` (rad^2, capped at
+            ``(pi/4)^2``) to the angle variance of the predicted box, because the angle of the
+            rectangle around a near-round outline is ill-conditioned. 0 disables it (classes whose
+            elongated boxes carry a tilt in the angle, such as the quadrotor); 1 for round
+            tabletop objects. ``UKFConfig.shape_angle_gain`` overrides it for every class.
     """
 
     meas_std: tuple[float, float, float, float, float] = (2.0, 2.0, 3.0, 3.0, 0.04)
@@ -122,6 +128,7 @@ class FilterNoise:
     init_vel_std: float = 0.1
     init_rot_std: float = 0.3
     init_angvel_std: float = 0.1
+    shape_angle_gain: float = 0.0
 
     def __post_init__(self) -> None:
         meas = tuple(float(x) for x in self.meas_std)

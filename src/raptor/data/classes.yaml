@@ -11,6 +11,8 @@
 #   accel_std      continuous white-noise acceleration, m/s^2/sqrt(Hz)
 #   ang_accel_std  continuous white-noise angular acceleration, rad/s^2/sqrt(Hz)
 #   init_*_std     initial state std-devs: position m, velocity m/s, rotation rad, rate rad/s
+#   shape_angle_gain  extra angle variance of near-square boxes (dimensionless, 0 = off; 1 for
+#                  round outlines), see raptor.objects.FilterNoise
 # aspect_ratio: accepted w/h of a detection's axis-aligned box (the reference's bounds where it
 # has them: person, quadrotor, bowl, mug, laptop, bottle).
 # Every field can be overridden per sequence in objects.yaml with `base: <class>`.
@@ -44,14 +46,17 @@ classes:
     symmetry: y
     up: y
     dynamics: static
-    noise: &tabletop_noise
-      meas_std: [1.5, 1.5, 2.0, 2.0, 0.03]
+    # round outlines: near-square boxes have an ill-defined angle (shape_angle_gain, see
+    # docs/FILTER.md); meas_std's angle is the simulator's 1.5 deg
+    noise: &round_noise
+      meas_std: [1.5, 1.5, 2.0, 2.0, 0.0262]
       accel_std: 0.001
       ang_accel_std: 0.003
       init_pos_std: 0.03
       init_vel_std: 0.01
       init_rot_std: 0.1
       init_angvel_std: 0.05
+      shape_angle_gain: 1.0
     aspect_ratio: [0.1, 1.0]
 
   # A bowl: three rings of 16 points (rim 0.16 m wide at the top, belly 0.136 m at mid-height,
@@ -109,7 +114,7 @@ classes:
     symmetry: y
     up: y
     dynamics: static
-    noise: *tabletop_noise
+    noise: *round_noise
     aspect_ratio: [0.5, 2.0]
 
   camera:
@@ -117,7 +122,15 @@ classes:
     symmetry: none
     up: y
     dynamics: static
-    noise: *tabletop_noise
+    noise: &tabletop_noise
+      meas_std: [1.5, 1.5, 2.0, 2.0, 0.0262]
+      accel_std: 0.001
+      ang_accel_std: 0.003
+      init_pos_std: 0.03
+      init_vel_std: 0.01
+      init_rot_std: 0.1
+      init_angvel_std: 0.05
+      shape_angle_gain: 0.0
     aspect_ratio: [0.4, 2.5]
 
   can:
@@ -125,7 +138,7 @@ classes:
     symmetry: y
     up: y
     dynamics: static
-    noise: *tabletop_noise
+    noise: *round_noise
     aspect_ratio: [0.2, 1.5]
 
   # An open laptop, 12 vertices in an L shape: the 8 corners of the base slab (0.32 wide, 0.22
@@ -196,7 +209,7 @@ classes:
     symmetry: none
     up: y
     dynamics: static
-    noise: *tabletop_noise
+    noise: *round_noise
     aspect_ratio: [0.2, 1.3]
 
   # A standing adult: 0.5 m shoulder width (x), 1.75 m tall (y), 0.3 m deep (z, to the front).

@@ -34,6 +34,13 @@ DYN_STATIC = 1
 DYN_HEADING = 2
 DYN_QUADROTOR = 3
 
+#: Gate outcomes of :func:`gate_status_kernel` (mapped to :class:`raptor.filter.GateStatus`).
+GATE_ACCEPTED = 0
+GATE_OUTLIER = 1
+GATE_NEAR_EDGE = 2
+GATE_INVALID = 3
+GATE_DIVERGED = 4
+
 _HALF_PI = 0.5 * math.pi
 #: fastmath flags: contraction and reassociation only (no finite-math assumptions, so inf/NaN
 #: comparisons stay correct).
@@ -384,8 +391,9 @@ def project_points(
         Z = R[2, 0] * pts[j, 0] + R[2, 1] * pts[j, 1] + R[2, 2] * pts[j, 2] + p[2]
         if Z < z_min:
             Z = z_min
-        xn = X / Z
-        yn = Y / Z
+        iz = 1.0 / Z
+        xn = X * iz
+        yn = Y * iz
         r2 = xn * xn + yn * yn
         rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
         xd = xn * rad + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn)
@@ -399,7 +407,7 @@ def min_area_rect(uv: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
     """Minimum-area rectangle of ``uv (n, 2)`` -> ``out (5,)`` (allocating wrapper of
     :func:`min_area_rect_buf`)."""
     n = uv.shape[0]
-    min_area_rect_buf(uv, out, np.empty(n, dtype=np.int64), np.empty((2, 3 * n + 3)))
+    min_area_rect_buf(uv, out, np.arange(n), np.empty((2, 3 * n + 3)))
 
 
 @njit(cache=True, fastmath=_FM)
@@ -411,13 +419,15 @@ def min_area_rect_buf(
     Convex hull (Andrew's monotone chain on the points sorted by (u, v)), then rotating calipers:
     the optimum has a side collinear with a hull edge, and for successive edges the extreme points
     advance monotonically, so all edges cost O(h). ``out = [cx, cy, w, h, angle]`` in canonical
-    form (angle in ``[-pi/4, pi/4)``), like :func:`raptor.geometry.min_area_rect`. ``order (n,)``
-    int and ``work (2, 3n + 3)`` float are scratch space.
+    form (angle in ``[-pi/4, pi/4)``), like :func:`raptor.geometry.min_area_rect`.
+    ``order (n,)`` int must hold a permutation of ``0..n-1`` on entry and holds the points' order
+    by (u, v) on exit: passing the previous call's order for a similar point set (the next sigma
+    point) makes the insertion sort nearly linear; the result does not depend on it.
+    ``work (2, 3n + 3)`` float is scratch space.
     """
     n = uv.shape[0]
-    # lexicographic insertion sort of indices by (u, v): n is small (tens of points)
-    for i in range(n):
-        order[i] = i
+    # lexicographic insertion sort of indices by (u, v), starting from the given permutation:
+    # n is small (tens of points) and nearly sorted when it comes from a similar point set
     for i in range(1, n):
         t = order[i]
         tu = uv[t, 0]
@@ -471,21 +481,24 @@ def min_area_rect_buf(
         hx[m + k] = hx[k]
         hy[m + k] = hy[k]
     top = 3 * m
+    # edges are used unnormalised (no sqrt or division per edge): the projections onto e and its
+    # normal are |e| times the true ones, so the area is (ds dt) / |e|^2 and the extreme-point
+    # comparisons are unchanged
     best = np.inf
-    bex = 1.0
-    bey = 0.0
+    be = -1
+    b_s0 = b_s1 = b_t0 = b_t1 = b_l2 = 0.0
     jt = 0
     jmax = 0
     jmin = 0
+    started = False
     for e in range(m):
         ex = hx[e + 1] - hx[e]
         ey = hy[e + 1] - hy[e]
-        ln = math.sqrt(ex * ex + ey * ey)
-        if ln <= 0.0:
+        l2 = ex * ex + ey * ey
+        if l2 <= 0.0:
             continue
-        ex /= ln
-        ey /= ln
-        if e == 0:
+        if not started:
+            started = True
             jt = jmax = jmin = 0
             bt = -ey * hx[0] + ex * hy[0]
             bs = ex * hx[0] + ey * hy[0]
@@ -520,23 +533,28 @@ def min_area_rect_buf(
         tmax = -ey * hx[jt] + ex * hy[jt]
         smax = ex * hx[jmax] + ey * hy[jmax]
         smin = ex * hx[jmin] + ey * hy[jmin]
-        area = (smax - smin) * (tmax - tmin)
-        if area < best * (1.0 - 1e-12):
-            best = area
-            sc = 0.5 * (smin + smax)
-            tc = 0.5 * (tmin + tmax)
-            out[0] = ex * sc - ey * tc
-            out[1] = ey * sc + ex * tc
-            out[2] = smax - smin
-            out[3] = tmax - tmin
-            bex = ex
-            bey = ey
-    if best == np.inf:  # every hull edge has zero length: all points coincide
+        area_l2 = (smax - smin) * (tmax - tmin)
+        if area_l2 < best * l2 * (1.0 - 1e-12):
+            best = area_l2 / l2
+            be = e
+            b_s0, b_s1, b_t0, b_t1, b_l2 = smin, smax, tmin, tmax, l2
+    if be < 0:  # every hull edge has zero length: all points coincide
         out[0] = uv[0, 0]
         out[1] = uv[0, 1]
         out[2] = 0.0
         out[3] = 0.0
-    out[4] = math.atan2(bey, bex)
+        out[4] = 0.0
+        return
+    ln = math.sqrt(b_l2)
+    ex = (hx[be + 1] - hx[be]) / ln
+    ey = (hy[be + 1] - hy[be]) / ln
+    sc = 0.5 * (b_s0 + b_s1) / ln
+    tc = 0.5 * (b_t0 + b_t1) / ln
+    out[0] = ex * sc - ey * tc
+    out[1] = ey * sc + ex * tc
+    out[2] = (b_s1 - b_s0) / ln
+    out[3] = (b_t1 - b_t0) / ln
+    out[4] = math.atan2(ey, ex)
     canonicalize_box(out)
 
 
@@ -623,7 +641,7 @@ def measure_kernel(
     uv = np.empty((n, 2))
     Z = np.empty((N_SIGMA, 5))
     Rm = np.empty((3, 3))
-    order = np.empty(n, dtype=np.int64)
+    order = np.arange(n)  # kept from one sigma point to the next (nearly sorted)
     work = np.empty((2, 3 * n + 3))
     # sigma points whose object would lie (partly) behind the camera, which a wide position
     # spread produces, are clamped at a tenth of the mean depth so their boxes stay finite
@@ -750,36 +768,54 @@ def pin_symmetry(
     """
     R = np.empty((3, 3))
     q_to_mat(x[6:10], R)
-    u = R @ axis_obj
-    u = u / math.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2)
-    T = np.eye(N_ERR)
+    u = np.empty(3)
+    for i in range(3):
+        u[i] = R[i, 0] * axis_obj[0] + R[i, 1] * axis_obj[1] + R[i, 2] * axis_obj[2]
+    nu = math.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2)
+    for i in range(3):
+        u[i] /= nu
+    Pi = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            Pi[i, j] = (1.0 if i == j else 0.0) - u[i] * u[j]
+    # P <- T P T^T with T = diag(I, I, Pi, Pi): rows of the two rotation blocks, then columns
+    tmp = np.empty(3)
+    for b in (6, 9):
+        for c in range(N_ERR):
+            for i in range(3):
+                tmp[i] = Pi[i, 0] * P[b, c] + Pi[i, 1] * P[b + 1, c] + Pi[i, 2] * P[b + 2, c]
+            for i in range(3):
+                P[b + i, c] = tmp[i]
+    for b in (6, 9):
+        for r in range(N_ERR):
+            for i in range(3):
+                tmp[i] = P[r, b] * Pi[i, 0] + P[r, b + 1] * Pi[i, 1] + P[r, b + 2] * Pi[i, 2]
+            for i in range(3):
+                P[r, b + i] = tmp[i]
     for b in (6, 9):
         for i in range(3):
             for j in range(3):
-                T[b + i, b + j] -= u[i] * u[j]
-    TP = T @ P
-    Pn = TP @ T.T
-    for b in (6, 9):
-        for i in range(3):
-            for j in range(3):
-                Pn[b + i, b + j] += pin_var * u[i] * u[j]
+                P[b + i, b + j] += pin_var * u[i] * u[j]
     for i in range(N_ERR):
-        for j in range(i, N_ERR):
-            v = 0.5 * (Pn[i, j] + Pn[j, i])
+        for j in range(i + 1, N_ERR):
+            v = 0.5 * (P[i, j] + P[j, i])
             P[i, j] = v
             P[j, i] = v
     ww = x[10] * u[0] + x[11] * u[1] + x[12] * u[2]
     for k in range(3):
         x[10 + k] -= ww * u[k]
-    Rr = np.empty((3, 3))
-    q_to_mat(q_ref, Rr)
-    a = Rr @ axis_obj
+    q_to_mat(q_ref, R)
+    a = np.empty(3)
+    for i in range(3):
+        a[i] = R[i, 0] * axis_obj[0] + R[i, 1] * axis_obj[1] + R[i, 2] * axis_obj[2]
     c = a[0] * u[0] + a[1] * u[1] + a[2] * u[2]
     if c < -0.9:
         return False
-    sw = np.array(
-        [a[1] * u[2] - a[2] * u[1], a[2] * u[0] - a[0] * u[2], a[0] * u[1] - a[1] * u[0], 1.0 + c]
-    )
+    sw = np.empty(4)
+    sw[0] = a[1] * u[2] - a[2] * u[1]
+    sw[1] = a[2] * u[0] - a[0] * u[2]
+    sw[2] = a[0] * u[1] - a[1] * u[0]
+    sw[3] = 1.0 + c
     ns = math.sqrt(sw[0] ** 2 + sw[1] ** 2 + sw[2] ** 2 + sw[3] ** 2)
     for k in range(4):
         sw[k] /= ns
@@ -833,6 +869,60 @@ def gate_kernel(
                 v += J[e, i] * S[i, j] * J[e, j]
         edge[e] = dist[e] / math.sqrt(max(v, 1e-12))
     return d2
+
+
+@njit(cache=True, fastmath=_FM)
+def gate_status_kernel(
+    z: np.ndarray,
+    z_hat: np.ndarray,
+    S: np.ndarray,
+    width: float,
+    height: float,
+    margin: float,
+    threshold: float,
+    edge_threshold: float,
+    r: np.ndarray,
+    edge: np.ndarray,
+    d2_out: np.ndarray,
+) -> int:  # pragma: no cover
+    """The whole gate of :meth:`raptor.filter.PoseUKF.gate` in one call: returns
+    ``GATE_ACCEPTED``, ``GATE_OUTLIER`` (``d2 > threshold``), ``GATE_NEAR_EDGE`` (some edge
+    z-score below ``edge_threshold``), ``GATE_INVALID`` (``z`` not finite or w, h <= 0; ``r`` and
+    ``d2`` not meaningful) or ``GATE_DIVERGED`` (``z_hat`` or ``S`` not finite; nothing written).
+    ``r (5,)``, ``edge (4,)`` and ``d2_out (1,)`` as :func:`gate_kernel`."""
+    for k in range(5):
+        if not math.isfinite(z_hat[k]):
+            return GATE_DIVERGED
+        for j in range(5):
+            if not math.isfinite(S[k, j]):
+                return GATE_DIVERGED
+    d2 = gate_kernel(z, z_hat, S, width, height, margin, r, edge)
+    d2_out[0] = d2
+    for k in range(5):
+        if not math.isfinite(z[k]):
+            return GATE_INVALID
+    if not (z[2] > 0.0 and z[3] > 0.0):
+        return GATE_INVALID
+    if not d2 <= threshold:
+        return GATE_OUTLIER
+    emin = min(min(edge[0], edge[1]), min(edge[2], edge[3]))
+    if emin < edge_threshold:
+        return GATE_NEAR_EDGE
+    return GATE_ACCEPTED
+
+
+@njit(cache=True, fastmath=_FM)
+def exceeds_caps_at(P: np.ndarray, depth: float, cap_k: np.ndarray) -> bool:  # pragma: no cover
+    """:func:`exceeds_caps` with the caps of :meth:`raptor.filter.PoseUKF._limit_covariance`:
+    ``cap_k (5,) = [pos_rel, vel_rel, rot, rate, max_depth]``, depth clamped to
+    ``[1e-3, max_depth]``."""
+    d = min(max(depth, 1e-3), cap_k[4])
+    for k in range(3):
+        if P[k, k] > (cap_k[0] * d) ** 2 or P[3 + k, 3 + k] > (cap_k[1] * d) ** 2:
+            return True
+        if P[6 + k, 6 + k] > cap_k[2] ** 2 or P[9 + k, 9 + k] > cap_k[3] ** 2:
+            return True
+    return False
 
 
 @njit(cache=True, fastmath=_FM)

@@ -60,6 +60,8 @@ def numba_available() -> bool:
 
 
 _NO_PARAMS = np.zeros(7)  # kernel dynamics parameters of models that take none
+#: gate codes of kernels.gate_status_kernel that pass the validity checks
+_GATE_STATUS = (GateStatus.ACCEPTED, GateStatus.REJECTED_OUTLIER, GateStatus.NEAR_EDGE)
 
 @dataclass(frozen=True)
 class UKFConfig:
@@ -113,9 +115,10 @@ class UKFConfig:
             kicks the state less. None disables it.
         shape_angle_gain: extra angle variance of near-square boxes, ``gain (R_ww + R_hh) /
             (w - h)^2`` (rad^2, capped at (pi/4)^2) added to ``S[4, 4]``: the rectangle's angle
-            around a near-round outline is ill-conditioned. 0 (default) disables it: 1.0 fixed
-            the tabletop's one inconsistent seed (bowl, ANEES 15.8 -> 0.9) but cost the drone
-            rotation accuracy (seeds 0-9: 2.08 -> 2.25 deg median), see docs/FILTER.md.
+            around a near-round outline is ill-conditioned. None (default): the class's
+            ``FilterNoise.shape_angle_gain`` (1 for the round tabletop classes, 0 for the
+            quadrotor, whose 2:1 boxes carry the sideways lean in the angle); a number overrides
+            it for every class (0 disables it), see docs/FILTER.md.
         backend: ``"numba"`` (compiled kernels), ``"numpy"`` (reference) or ``"auto"``.
     """
 
@@ -139,7 +142,7 @@ class UKFConfig:
     progressive_ratio: float = 25.0
     max_progressive_steps: int = 8
     robust_probability: float | None = 0.99
-    shape_angle_gain: float = 0.0
+    shape_angle_gain: float | None = None
     backend: Backend = "auto"
 
     def __post_init__(self) -> None:
@@ -231,6 +234,8 @@ class PoseUKF:
         self._R = measurement_noise(obj.noise.meas_std)
         self._R_base = self._R.copy()
         self._shape_scale = 1.0
+        cg = self.config.shape_angle_gain
+        self._shape_gain = float(obj.noise.shape_angle_gain if cg is None else cg)
         self._gamma, self._wm, self._wc = manifold.scaled_ut_weights(
             12, self.config.alpha, self.config.beta, self.config.kappa
         )
@@ -245,6 +250,11 @@ class PoseUKF:
         self._sym_k = np.zeros(3) if self._sym_axis is None else self._sym_axis.copy()
         self._pin_k = 0.0 if self._sym_axis is None else self._pin_var
         self._up_k = np.zeros(3) if obj.up_axis is None else np.array(obj.up_axis, dtype=np.float64)
+        cfg = self.config
+        self._cap_k = np.array([cfg.max_position_rel_std, cfg.max_velocity_rel_std,
+                                cfg.max_rotation_std, cfg.max_angular_rate_std,
+                                cfg.max_cap_depth_m])  # fmt: skip
+        self._wh = (float(camera.width), float(camera.height))
         self._xb = np.empty(13)  # double buffers of the compiled path
         self._Pb = np.empty((12, 12))
         self._q_ref = x[6:10].copy()
@@ -563,7 +573,7 @@ class PoseUKF:
             cfg.max_angular_rate_std**2,
         )
         if self._numba:
-            if not _k.exceeds_caps(P, np.array(caps)):
+            if not _k.exceeds_caps_at(P, float(self._x[2]), self._cap_k):
                 return
         elif all(d[3 * b : 3 * b + 3].max() <= caps[b] for b in range(4)):
             return
@@ -639,7 +649,7 @@ class PoseUKF:
         ``(pi/4)^2``): the angle of the rectangle around a near-round outline is ill-conditioned
         (a side error of ``s`` px turns it by about ``s / |w - h|`` rad), which a diagonal R
         does not say. Scaled like R in the progressive update."""
-        gain = self.config.shape_angle_gain
+        gain = self._shape_gain
         if gain <= 0.0:
             return
         dwh = float(z_hat[2] - z_hat[3])
@@ -652,6 +662,28 @@ class PoseUKF:
         pred = self.predict_measurement()
         thr = self._threshold
         cfg = self.config
+        if self._numba:
+            r = np.empty(5)
+            edge = np.empty(4)
+            d2o = np.empty(1)
+            code = _k.gate_status_kernel(
+                z, pred.z_hat, pred.S, self._wh[0], self._wh[1], float(cfg.edge_margin_px),
+                thr, float(cfg.edge_z), r, edge, d2o,
+            )  # fmt: skip
+            if code == _k.GATE_DIVERGED:
+                return GateResult(
+                    GateStatus.FILTER_DIVERGED, False, math.inf, thr, pred.z_hat, pred.S,
+                    np.full(5, np.nan), np.full(4, np.nan), cfg.edge_z,
+                )  # fmt: skip
+            if code == _k.GATE_INVALID:
+                return GateResult(
+                    GateStatus.REJECTED_INVALID, False, math.inf, thr, pred.z_hat, pred.S,
+                    np.full(5, np.nan), edge, cfg.edge_z,
+                )  # fmt: skip
+            return GateResult(
+                _GATE_STATUS[code], False, float(d2o[0]), thr, pred.z_hat, pred.S, r, edge,
+                cfg.edge_z,
+            )  # fmt: skip
         if not math.isfinite(float(pred.z_hat.sum() + pred.S.sum())):
             return GateResult(
                 GateStatus.FILTER_DIVERGED, False, math.inf, thr, pred.z_hat, pred.S,
