@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -23,7 +24,7 @@ import numpy as np
 
 from raptor.eval_boxes import BoxEvalConfig, evaluate_boxes
 from raptor.frontend.track.measure import MeasureConfig, measure_sequence
-from raptor.io import BoxTable, load_sequence
+from raptor.io import BoxTable, Sequence, load_sequence
 
 
 def _ensure(data: Path, scenario: str, seed: int, frames: int) -> Path:
@@ -42,18 +43,23 @@ def main() -> None:
     ap.add_argument("--seeds", default="2000-2009")
     ap.add_argument("--frames", type=int, default=150)
     ap.add_argument("--trackers", default="flow,csrt,kcf,mil,medianflow,mosse")
+    ap.add_argument("--init", choices=("init", "first-visible"), default="init",
+                    help="first box from init.csv's pose (default), or from gt.csv's pose at the "
+                    "first frame where the object is at least 90 %% visible (same 5 %% noise)")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     lo, _, hi = args.seeds.partition("-")
     seeds = list(range(int(lo), int(hi or lo) + 1))
     seqs = [_ensure(args.data, sc, s, args.frames) for sc in ("drone", "tabletop") for s in seeds]
     loaded = [load_sequence(p) for p in seqs]
+    if args.init == "first-visible":
+        loaded = [_first_visible(q) for q in loaded]
     print("| tracker | scenario | sequences | scored frames | coverage | median IoU | mean IoU "
           "| IoU > 0.5 | median IoU (missing = 0) | centre err px (median) | angle err deg "
           "(median) | frames to drop after exit (median) | updates/s |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name in args.trackers.split(","):
-        per: dict[str, list[tuple[BoxTable, object]]] = {"drone": [], "tabletop": []}
+        per: dict[str, list[tuple[BoxTable, Sequence]]] = {"drone": [], "tabletop": []}
         n_upd, secs = 0, 0.0
         for p, seq in zip(seqs, loaded, strict=True):
             t0 = time.perf_counter()
@@ -64,9 +70,15 @@ def main() -> None:
             per[p.name.split("_")[0]].append((r.boxes, seq))
         for sc in ("drone", "tabletop", "all"):
             items = per["drone"] + per["tabletop"] if sc == "all" else per[sc]
-            ious, cov_n, vis_n, ctr, ang, drops, ious_m = [], 0, 0, [], [], [], []
+            ious: list[np.ndarray] = []
+            ctr: list[float] = []
+            ang: list[float] = []
+            drops: list[int] = []
+            ious_m: list[float] = []
+            cov_n, vis_n = 0, 0
             for boxes, seq in items:
-                rep = evaluate_boxes(boxes, seq.gt_boxes, seq.n_frames,  # type: ignore[attr-defined]
+                assert seq.gt_boxes is not None
+                rep = evaluate_boxes(boxes, seq.gt_boxes, seq.n_frames,
                                      BoxEvalConfig(min_visible=0.5))
                 m = rep.overall
                 from raptor.eval_boxes import rotated_iou  # noqa: F401
@@ -87,14 +99,31 @@ def main() -> None:
                   f"| {n_upd / secs:.0f} |")
 
 
-def _pooled(items: list[tuple[BoxTable, object]]) -> tuple[np.ndarray, ...]:
+def _first_visible(seq: Sequence) -> Sequence:
+    """``seq`` with init.csv replaced by gt.csv's pose at the first frame where the (first)
+    object is at least 90 % visible in gt_boxes.csv (rendered sequences may start with the object
+    hidden, where no tracker can learn its appearance)."""
+    g = seq.gt_boxes
+    if g is None or seq.gt is None or seq.init is None:
+        return seq
+    oid = int(seq.init.object_id[0])
+    vis = g.frame[(g.object_id == oid) & (g.visible >= 0.9)]
+    if vis.size == 0:
+        return seq
+    f0 = int(vis.min())
+    sel = np.nonzero((seq.gt.frame == f0) & (seq.gt.object_id == oid))[0]
+    return replace(seq, init=seq.gt.take(sel)) if sel.size else seq
+
+
+def _pooled(items: list[tuple[BoxTable, Sequence]]) -> tuple[np.ndarray, ...]:
     """Per-frame IoU (frames with a box), IoU with missing = 0, centre and angle errors."""
     from raptor.eval_boxes import rotated_iou
     from raptor.geometry import box_residual
 
     iou_all, iou_m, ctr, ang = [], [], [], []
     for boxes, seq in items:
-        g = seq.gt_boxes  # type: ignore[attr-defined]
+        g = seq.gt_boxes
+        assert g is not None
         g = g.take(g.visible >= 0.5)
         bm = {(int(f), int(o)): i for i, (f, o) in enumerate(zip(boxes.frame, boxes.object_id,
                                                                 strict=True))}

@@ -389,3 +389,21 @@ def test_symmetric_meshes_are_the_points_cylinder(name: str) -> None:
     bm = min_area_rect(uv_m[..., :2] / uv_m[..., 2:] * 500.0)
     bp = min_area_rect(uv_p[..., :2] / uv_p[..., 2:] * 500.0)
     np.testing.assert_allclose(bm[:, 2] * bm[:, 3], bp[:, 2] * bp[:, 3], rtol=2e-3)
+
+
+def test_init_frame_shows_the_whole_object(tmp_path: Path) -> None:
+    """init.csv starts where the object is in view AND unhidden (drone seed 6 starts behind a
+    pillar: the first frame with every point in the image has no visible silhouette)."""
+    from raptor.io import read_poses
+    from raptor.sim import fully_in_view, make_scenario
+    from raptor.sim.render import write_rendered_sequence
+
+    cfg = _small_sim("drone", frames=150, seed=6)
+    write_rendered_sequence(cfg, tmp_path, RenderConfig(scene=SceneConfig(texture_size=32)))
+    init = read_poses(tmp_path / "init.csv")
+    gt = read_gt_boxes(tmp_path / "gt_boxes.csv")
+    first_in_view = int(np.flatnonzero(fully_in_view(make_scenario(cfg), 0))[0])
+    assert not np.any((gt.frame == first_in_view) & (gt.visible >= 0.99))
+    f = int(init.frame[0])
+    assert f > first_in_view
+    assert np.any((gt.frame == f) & (gt.visible >= 0.99))

@@ -211,3 +211,99 @@ def test_mask_extension_point() -> None:
         res = tr.update(frames[i])
     assert res.mask is not None and res.score == pytest.approx(0.9)
     assert rotated_iou(res.box, gt[3]) > 0.99
+
+
+def _moving_clip(centres: list[tuple[float, float]], seed: int = 3
+                 ) -> tuple[list[np.ndarray], list[np.ndarray | None]]:
+    """A textured two-colour object (50 x 30 px, angle 0.2 rad) at ``centres`` (None: hidden)
+    over a smooth random background; returns frames and gt boxes (None where hidden)."""
+    rng = np.random.default_rng(seed)
+    bg = _background(rng)
+    tex = cv2.resize(rng.uniform(0.5, 1.0, size=(20, 20)), (80, 80),
+                     interpolation=cv2.INTER_NEAREST)   # 4 px blobs, moves with the object
+    frames: list[np.ndarray] = []
+    gts: list[np.ndarray | None] = []
+    for c in centres:
+        img = bg.copy()
+        if c is None:
+            frames.append(img)
+            gts.append(None)
+            continue
+        box = np.array([c[0], c[1], 50.0, 30.0, 0.2])
+        mask = np.zeros((H, W), np.uint8)
+        cv2.fillConvexPoly(mask, np.round(box_corners(box) * 16).astype(np.int32), 1,
+                           cv2.LINE_8, 4)
+        yy, xx = np.mgrid[0:H, 0:W]
+        t = tex[np.clip(np.round(yy - c[1]).astype(int) + 40, 0, 79),
+                np.clip(np.round(xx - c[0]).astype(int) + 40, 0, 79)]
+        col = np.where((xx < c[0])[..., None], [200, 40, 40], [40, 200, 60])
+        col = (col * t[..., None]).astype(np.uint8)
+        m = mask.astype(bool)
+        img[m] = col[m]
+        frames.append(img)
+        gts.append(mask_min_area_box(m))
+    return frames, gts
+
+
+def test_flow_follows_fast_motion_with_motion_prior() -> None:
+    # image motion ramps up to 30 px/frame (an ego camera turning)
+    xs = 40.0 + np.cumsum(np.minimum(6.0 * np.arange(10), 30.0))
+    frames, gts = _moving_clip([(float(x), 120.0) for x in xs])
+    gt = np.array(gts)
+
+    def run(cfg: dict[str, object]) -> np.ndarray:
+        boxes, _ = run_tracker(make_tracker("flow", cfg), frames, gt[0])
+        return rotated_iou(boxes, gt)
+
+    iou = run({})
+    assert np.median(iou) > 0.8 and iou[-3:].min() > 0.7
+    # without the motion prior (and the whole-image search) the flow loses it at 30 px/frame
+    iou_off = run({"motion_prior": False, "global_search": False})
+    assert iou_off[-3:].max() < 0.5
+
+
+def test_flow_reacquires_after_reentering_elsewhere() -> None:
+    centres: list[tuple[float, float] | None] = [(50.0 + 2 * i, 50.0) for i in range(8)]
+    centres += [None] * 6 + [(280.0 - 1 * i, 195.0) for i in range(12)]
+    frames, gts = _moving_clip(centres)  # type: ignore[arg-type]
+    boxes, scores = run_tracker(make_tracker("flow"), frames, gts[0])
+    assert scores[9:14].max() < 0.3          # gone: low score
+    seen = list(range(20, len(frames)))
+    iou = rotated_iou(boxes[seen], np.array([gts[i] for i in seen]))
+    assert iou.min() > 0.7 and scores[seen].min() > 0.3   # found again far from where it left
+    tr3 = make_tracker("flow", {"global_search": False})
+    boxes3, _ = run_tracker(tr3, frames, gts[0])
+    assert rotated_iou(boxes3[seen], np.array([gts[i] for i in seen])).max() < 0.5
+
+
+def test_flow_scores_zero_when_first_box_shows_no_distinct_object() -> None:
+    frames, gt, _ = make_clip(n=6)
+    wall = [f.copy() for f in frames]
+    for f in wall:
+        f[60:200, 40:280] = (90, 90, 95)   # a uniform wall covers the object and around it
+    _, scores = run_tracker(make_tracker("flow"), wall, gt[0])
+    assert scores[1:].max() == 0.0
+    _, scores_ok = run_tracker(make_tracker("flow"), frames, gt[0])
+    assert scores_ok[1:].min() > 0.5
+
+
+def test_colour_model_similarity_and_ring_share() -> None:
+    from raptor.frontend.track.silhouette import (
+        ColourModel,
+        SilhouetteConfig,
+        colour_index,
+        ring_foreground_share,
+    )
+
+    frames, gt, _ = make_clip(n=1)
+    model = ColourModel.from_image(frames[0], gt[0], SilhouetteConfig())
+    rng = np.random.default_rng(1)
+    idx = colour_index(rng.integers(0, 256, size=(1, 500, 3), dtype=np.uint8), 4).ravel()
+    h = np.bincount(idx, minlength=model.fg.size).astype(np.float32)
+    d = cv2.compareHist(h / h.sum(), model.fg.astype(np.float32), cv2.HISTCMP_BHATTACHARYYA)
+    assert model.similarity(idx) == pytest.approx(1.0 - d ** 2, abs=1e-4)
+    assert ring_foreground_share(frames[0], gt[0], model) < 0.05
+    wall = frames[0].copy()
+    wall[66:154, 62:179] = (90, 90, 95)   # the box shows part of a wall that goes on around it
+    m_wall = ColourModel.from_image(wall, gt[0], SilhouetteConfig())
+    assert ring_foreground_share(wall, gt[0], m_wall) > 0.2   # FlowTrackerConfig default

@@ -15,6 +15,7 @@ but boxes.csv, for reuse by the renderer.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -225,14 +226,27 @@ def ground_truth_table(scenario: Scenario) -> PoseTable:
     )
 
 
-def init_table(scenario: Scenario, noise_m: float, rng: np.random.Generator) -> PoseTable:
+def init_table(
+    scenario: Scenario,
+    noise_m: float,
+    rng: np.random.Generator,
+    unoccluded: Sequence[np.ndarray] | None = None,
+) -> PoseTable:
     """init.csv content (6-PACK protocol): per object, the ground truth at the first frame where
     it is fully in view, its position perturbed by uniform noise in ``[-noise_m, noise_m]`` per
-    camera axis. An object that is never fully in view gets no row."""
+    camera axis. An object that is never fully in view gets no row.
+
+    ``unoccluded`` (one ``(m,)`` bool array per object, e.g. from a renderer's visibility) also
+    requires the object to be unhidden at the start frame, so that a front-end started from
+    init.csv sees the whole object.
+    """
     frames, ids, names, pos, quat = [], [], [], [], []
     for i, obj in enumerate(scenario.objects):
         offset = rng.uniform(-noise_m, noise_m, size=3)  # drawn even when unused: stable streams
-        visible = np.flatnonzero(fully_in_view(scenario, i))
+        usable = fully_in_view(scenario, i)
+        if unoccluded is not None:
+            usable = usable & np.asarray(unoccluded[i], dtype=bool)
+        visible = np.flatnonzero(usable)
         if visible.size == 0:
             continue
         f = int(visible[0])
@@ -256,11 +270,17 @@ def init_table(scenario: Scenario, noise_m: float, rng: np.random.Generator) -> 
     )
 
 
-def write_ground_truth(scenario: Scenario, out: Path, init_noise_m: float) -> None:
+def write_ground_truth(
+    scenario: Scenario,
+    out: Path,
+    init_noise_m: float,
+    unoccluded: Sequence[np.ndarray] | None = None,
+) -> None:
     """Write everything of a sequence but its measurements: camera.yaml, objects.yaml
     (self-contained), frames.csv, gt.csv, init.csv and camera_poses.txt (TUM, ``T_world_cam``).
 
-    init.csv uses the scenario seed's ``"init"`` random stream.
+    init.csv uses the scenario seed's ``"init"`` random stream; ``unoccluded`` as in
+    :func:`init_table`.
     """
     out = Path(out)
     m = scenario.n_frames
@@ -269,7 +289,7 @@ def write_ground_truth(scenario: Scenario, out: Path, init_noise_m: float) -> No
         scenario.camera,
         scenario.classes,
         FrameTable(frame=np.arange(m, dtype=np.int64), timestamp=scenario.timestamps),
-        init=init_table(scenario, init_noise_m, sim_rng(scenario.seed, "init")),
+        init=init_table(scenario, init_noise_m, sim_rng(scenario.seed, "init"), unoccluded),
         gt=ground_truth_table(scenario),
     )
     write_tum(

@@ -51,6 +51,7 @@ import numpy as np
 from raptor.errors import RaptorError, require
 from raptor.geometry import canonical_box, matrix_from_quat, min_area_rect
 from raptor.io import GT_BOXES_COLUMNS as GT_BOX_COLUMNS
+from raptor.io import read_gt_boxes
 from raptor.sim.meshes import ColoredMesh, class_mesh
 from raptor.sim.scene import SceneConfig, SceneMesh, StaticScene, build_scene
 
@@ -812,4 +813,15 @@ def write_rendered_sequence(
         if stale.exists():
             stale.unlink()
     scenario = make_scenario(sim_config)
-    return render_sequence(scenario, out, config, progress)
+    summary = render_sequence(scenario, out, config, progress)
+    # init.csv (the protocol's start) must show the whole object: re-pick the start frames
+    # among those where the object is also unhidden (visible >= 0.99 in gt_boxes.csv).
+    gt = read_gt_boxes(out / "gt_boxes.csv")
+    unoccluded = []
+    for obj in scenario.objects:
+        mask = np.zeros(scenario.n_frames, dtype=bool)
+        rows = (gt.object_id == obj.object_id) & (gt.visible >= 0.99)
+        mask[gt.frame[rows]] = True
+        unoccluded.append(mask)
+    write_ground_truth(scenario, out, sim_config.init_noise_m, unoccluded)
+    return summary

@@ -18,6 +18,12 @@ Each frame:
    confident box (or the back-end's prior) for the largest foreground blob of about the object's
    size.
 
+The flow search starts where the object's own image velocity puts it (a motion prior, for an
+ego camera turning at 30-45 px/frame); when the local search after a loss finds nothing of the
+object's size, the whole (downscaled) image is searched for colour blobs of that size whose
+colour histogram matches the object's (Bhattacharyya coefficient). A first box that shows no
+distinct object (its colours go on around it, e.g. the object hidden behind a wall) scores 0.
+
 With a :class:`~raptor.frontend.track.TrackPrior`, the search ROI also covers the predicted box
 when the flow fails; the reported box is always the silhouette (or flow) seen in the image.
 """
@@ -40,13 +46,15 @@ from raptor.frontend.track import (
 )
 from raptor.frontend.track.silhouette import (
     ColourModel,
+    Roi,
     Silhouette,
     SilhouetteConfig,
+    colour_index,
     crop_roi,
     extract_silhouette,
-    make_roi,
+    ring_foreground_share,
 )
-from raptor.geometry import box_residual, canonical_box
+from raptor.geometry import box_corners, box_residual, canonical_box
 
 __all__ = ["FlowTracker", "FlowTrackerConfig", "flow_step"]
 
@@ -73,6 +81,28 @@ class FlowTrackerConfig:
         lost_score: below this score the frame counts as lost.
         lost_after: frames lost in a row before searching.
         border_px: a box corner within this of the image border halves the border factor.
+        reject_decay: each further frame in a row without an accepted silhouette multiplies the
+            colour term by this (the object is not seen: the score falls and a search starts).
+        min_similarity: the colour term is multiplied by ``(BC - min_similarity) /
+            similarity_span`` clipped to [0, 1], BC being the Bhattacharyya coefficient of the
+            silhouette's colour histogram and the object's (a blob of the object's size but not
+            its colours, e.g. a dark background patch, scores low).
+        reacquire_similarity: a candidate of the whole-image search after a loss is taken only
+            if its BC is at least this (far from the last box, similar-looking background is
+            likelier than the object).
+        similarity_span: width of that ramp.
+        max_init_ring_share: when more than this share of a ring around the first box has the
+            object's colours (:func:`~raptor.frontend.track.silhouette.ring_foreground_share`),
+            the first box shows no distinct object (e.g. it is hidden behind a wall at init):
+            the tracker follows the box but scores 0, so a detector can take over.
+        global_search: when lost and the local search finds nothing of the object's size,
+            search the whole image (downscaled to ``global_side``) for colour blobs of that size.
+        global_side: longer side of the downscaled image of the global search (px).
+        motion_prior: start the flow search at the position predicted by the object's image
+            velocity (constant velocity from the last confident frames), for fast image motion.
+        velocity_gain: smoothing gain of that velocity (1 = last displacement only).
+        max_scale_step: the flow's scale change per frame is clipped to ``1 +- this``.
+        max_turn_step: the flow's rotation per frame is clipped to ``+- this`` (rad).
         silhouette: the silhouette step's options.
     """
 
@@ -90,6 +120,17 @@ class FlowTrackerConfig:
     lost_score: float = 0.3
     lost_after: int = 2
     border_px: float = 2.0
+    reject_decay: float = 0.7
+    min_similarity: float = 0.0
+    reacquire_similarity: float = 0.5
+    similarity_span: float = 0.1
+    max_init_ring_share: float = 0.2
+    global_search: bool = True
+    global_side: int = 320
+    motion_prior: bool = True
+    velocity_gain: float = 0.6
+    max_scale_step: float = 0.15
+    max_turn_step: float = 0.15
     silhouette: SilhouetteConfig = field(default_factory=SilhouetteConfig)
 
     @classmethod
@@ -126,14 +167,34 @@ def _grey(img: np.ndarray) -> np.ndarray:
     return img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
 
 
+def _roi_pair(box: np.ndarray, shift: np.ndarray, extent: float, pad_px: float,
+              shape: tuple[int, ...], max_side: int) -> Roi | None:
+    """ROI covering angled ``box (5,)`` and the same box moved by ``shift (2,)`` (px), each grown
+    by ``extent`` x its larger side + ``pad_px``, clipped to the image."""
+    c = box_corners(box)
+    c = np.concatenate([c, c + shift])
+    grow = extent * max(box[2], box[3]) + pad_px
+    h, w = int(shape[0]), int(shape[1])
+    x0 = max(0, int(np.floor(c[:, 0].min() - grow)))
+    y0 = max(0, int(np.floor(c[:, 1].min() - grow)))
+    x1 = min(w, int(np.ceil(c[:, 0].max() + grow)) + 1)
+    y1 = min(h, int(np.ceil(c[:, 1].max() + grow)) + 1)
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        return None
+    return Roi(x0, y0, x1, y1, min(1.0, max_side / max(x1 - x0, y1 - y0)))
+
+
 def flow_step(prev: np.ndarray, cur: np.ndarray, box: np.ndarray, mask_roi: np.ndarray | None,
-              mask_roi_geom: Any, config: FlowTrackerConfig) -> FlowStep:
+              mask_roi_geom: Any, config: FlowTrackerConfig,
+              shift: np.ndarray | None = None) -> FlowStep:
     """Similarity transform of the object from frame ``prev`` to ``cur`` (full images).
 
     Features are taken inside ``mask_roi`` (``(h, w) uint8`` in ROI ``mask_roi_geom``) when given,
-    else inside ``box``'s ROI.
+    else inside ``box``'s ROI. ``shift (2,)`` (px) is the expected image motion of the object (a
+    motion prior): the flow search starts there and the ROI covers both positions.
     """
-    roi = make_roi(box, config.flow_extent, 4.0, prev.shape, config.flow_side)
+    d = np.zeros(2) if shift is None else np.asarray(shift, dtype=np.float64)
+    roi = _roi_pair(box, d, config.flow_extent, 4.0, prev.shape, config.flow_side)
     if roi is None:
         return FlowStep(None, 0, 0)
     g0 = _grey(crop_roi(prev, roi))
@@ -155,10 +216,13 @@ def flow_step(prev: np.ndarray, cur: np.ndarray, box: np.ndarray, mask_roi: np.n
         return FlowStep(None, 0 if p0 is None else len(p0), 0)
     win = (config.win, config.win)
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 10, 0.03)
-    p1, st1, _ = cv2.calcOpticalFlowPyrLK(g0, g1, p0, None, winSize=win,
-                                          maxLevel=config.levels, criteria=crit)
-    p0b, st2, _ = cv2.calcOpticalFlowPyrLK(g1, g0, p1, None, winSize=win,
-                                           maxLevel=config.levels, criteria=crit)
+    p1_init = (p0 + (d * roi.scale).astype(np.float32)).astype(np.float32)
+    p1, st1, _ = cv2.calcOpticalFlowPyrLK(g0, g1, p0, p1_init, winSize=win, maxLevel=config.levels,
+                                          criteria=crit, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+    p0b_init = (p1 - (d * roi.scale).astype(np.float32)).astype(np.float32)
+    p0b, st2, _ = cv2.calcOpticalFlowPyrLK(g1, g0, p1, p0b_init, winSize=win,
+                                           maxLevel=config.levels, criteria=crit,
+                                           flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
     fb = np.linalg.norm((p0 - p0b).reshape(-1, 2), axis=1)
     ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < config.fb_max_px)
     n_pts = len(p0)
@@ -177,12 +241,54 @@ def flow_step(prev: np.ndarray, cur: np.ndarray, box: np.ndarray, mask_roi: np.n
     return FlowStep(M, n_pts, n_in)
 
 
-def apply_similarity(M: np.ndarray, box: np.ndarray) -> np.ndarray:
-    """Move angled ``box (5,)`` by the similarity ``M (2, 3)``."""
+def apply_similarity(M: np.ndarray, box: np.ndarray, max_scale_step: float = np.inf,
+                     max_turn_step: float = np.inf) -> np.ndarray:
+    """Move angled ``box (5,)`` by the similarity ``M (2, 3)``, its scale clipped to
+    ``[1 / (1 + max_scale_step), 1 + max_scale_step]`` and its rotation to ``+- max_turn_step``."""
     c = M[:, :2] @ box[:2] + M[:, 2]
     s = float(np.sqrt(abs(np.linalg.det(M[:, :2]))))
-    rot = float(np.arctan2(M[1, 0], M[0, 0]))
+    s = float(np.clip(s, 1.0 / (1.0 + max_scale_step), 1.0 + max_scale_step))
+    rot = float(np.clip(np.arctan2(M[1, 0], M[0, 0]), -max_turn_step, max_turn_step))
     return np.array([c[0], c[1], box[2] * s, box[3] * s, box[4] + rot])
+
+
+def global_candidates(image: np.ndarray, model: ColourModel, ref_area_px: float,
+                      centre: np.ndarray, sigma_px: float, max_side: int = 320,
+                      n_best: int = 3) -> list[np.ndarray]:
+    """Re-acquisition: candidate object centres ``(2,)`` (full-image px) over the whole image,
+    best first.
+
+    The image is downscaled so its longer side is at most ``max_side``, back-projected with the
+    colour model and thresholded; connected components whose area is within ``[0.3, 3]`` x
+    ``ref_area_px`` are ranked by mean foreground probability x size agreement x a Gaussian of
+    their distance to ``centre (2,)`` with std ``sigma_px`` (floored at 0.05 so far candidates
+    remain possible).
+    """
+    cfg = model.config
+    h, w = image.shape[0], image.shape[1]
+    sc = min(1.0, max_side / max(h, w))
+    small = image if sc >= 1.0 else cv2.resize(image, (round(w * sc), round(h * sc)),
+                                               interpolation=cv2.INTER_AREA)
+    prob = model.probability(colour_index(small, cfg.bins_log2))
+    fg = cv2.morphologyEx((prob > cfg.threshold).astype(np.uint8), cv2.MORPH_CLOSE,
+                          np.ones((3, 3), np.uint8))
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(fg, connectivity=8)
+    if n <= 1:
+        return []
+    area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64) / sc ** 2
+    ratio = area / max(ref_area_px, 1.0)
+    ok = (ratio > 0.3) & (ratio < 3.0)
+    if not ok.any():
+        return []
+    idx = np.nonzero(ok)[0]
+    sums = np.bincount(labels.ravel(), weights=prob.ravel(), minlength=n)[1:]
+    mean_p = sums[idx] / stats[1:, cv2.CC_STAT_AREA][idx]
+    c_full = (cents[1:][idx] + 0.5) / sc - 0.5
+    d2 = np.sum((c_full - centre) ** 2, axis=1)
+    near = np.maximum(np.exp(-0.5 * d2 / max(sigma_px, 1.0) ** 2), 0.05)
+    size_q = np.minimum(ratio[idx], 1.0 / ratio[idx])
+    rank = np.argsort(-(mean_p * size_q * near))[:n_best]
+    return [c_full[i] for i in rank]
 
 
 def _border_factor(box: np.ndarray, shape: tuple[int, ...], border_px: float) -> float:
@@ -210,7 +316,11 @@ class FlowTracker:
         self._sil: Silhouette | None = None
         self._ref_share = 1.0
         self._ref_area = 1.0
+        self._ref_fg_area = 1.0
         self._lost = 0
+        self._vel = np.zeros(2)
+        self._distinct = True
+        self._rejected = 0
 
     def init(self, image: np.ndarray, box: np.ndarray) -> None:
         """Start from ``box`` (axis-aligned (4,) xyxy or angled (5,))."""
@@ -220,15 +330,21 @@ class FlowTracker:
         sil = extract_silhouette(image, b, self._model)
         if sil is not None and sil.box is not None:
             self._ref_share = max(self._fg_share(sil, sil.box), 0.05)
+            self._ref_fg_area = max(sil.area_px, 1.0)
             self._sil = sil
         else:
             self._ref_share = 0.5
+            self._ref_fg_area = 0.5 * float(b[2] * b[3])
             self._sil = None
         self._ref_area = float(b[2] * b[3])
+        self._distinct = (ring_foreground_share(image, b, self._model)
+                          <= self.config.max_init_ring_share)
         self._box = b
         self._good_box = b
         self._prev = image
         self._lost = 0
+        self._rejected = 0
+        self._vel = np.zeros(2)
 
     @property
     def box(self) -> np.ndarray:
@@ -244,22 +360,47 @@ class FlowTracker:
         flow_q = 0.0
         if not searching:
             sil_prev = self._sil
+            shift = self._vel if cfg.motion_prior else np.zeros(2)
             fs = flow_step(self._prev, image, self._box,
                            None if sil_prev is None else sil_prev.mask,
-                           None if sil_prev is None else sil_prev.roi, cfg)
+                           None if sil_prev is None else sil_prev.roi, cfg, shift)
             if fs.M is not None:
-                prop = apply_similarity(fs.M, self._box)
+                prop = apply_similarity(fs.M, self._box, cfg.max_scale_step, cfg.max_turn_step)
                 flow_q = min(1.0, fs.n_inliers / max(fs.n_points, 1) / 0.7)
             elif prior is not None:
                 prop = prior.z_hat.copy()
             else:
                 prop = self._box.copy()
+                prop[:2] += shift
             sil = extract_silhouette(image, prop, model)
+            if (cfg.motion_prior and fs.M is not None and float(np.hypot(*shift)) > 2.0
+                    and not self._consistent(sil, prop)):
+                # the flow may have followed the background: try the motion prior's position
+                alt = self._box.copy()
+                alt[:2] += shift
+                sil_alt = extract_silhouette(image, alt, model)
+                if self._consistent(sil_alt, alt):
+                    prop, sil, flow_q = alt, sil_alt, 0.5
         else:
             centre_box = prior.z_hat if prior is not None else self._good_box
             grow = min(0.5 * (self._lost - cfg.lost_after + 1), 2.0)
             prop = centre_box.copy()
             sil = extract_silhouette(image, prop, model, search_margin=grow, keep="largest")
+            if cfg.global_search and (sil is None or sil.box is None or not 0.3 < (
+                    sil.box[2] * sil.box[3] / max(self._ref_area, 1.0)) < 3.0):
+                size = max(float(centre_box[2]), float(centre_box[3]))
+                cands = global_candidates(image, model, self._ref_fg_area, centre_box[:2],
+                                          size * (1.0 + self._lost), cfg.global_side)
+                for c in cands:
+                    cb = centre_box.copy()
+                    cb[:2] = c
+                    s2 = extract_silhouette(image, cb, model, search_margin=0.3,
+                                            keep="largest")
+                    if s2 is not None and s2.box is not None and 0.3 < (
+                            s2.box[2] * s2.box[3] / max(self._ref_area, 1.0)) < 3.0 and (
+                            model.similarity(s2.fg_idx) >= cfg.reacquire_similarity):
+                        prop, sil = cb, s2
+                        break
         self._prev = image
         box = prop
         accepted = False
@@ -284,20 +425,36 @@ class FlowTracker:
             colour_q = min(1.0, share / self._ref_share) * area_q
         else:
             colour_q = 0.0 if sil is None else 0.5 * min(1.0, sil.fg_share / self._ref_share)
+            colour_q *= cfg.reject_decay ** self._rejected
+        self._rejected = 0 if accepted else self._rejected + 1
+        app_q = 1.0
+        if sil is not None and sil.box is not None and accepted and sil.fg_idx.size:
+            bc = model.similarity(sil.fg_idx)
+            lo = cfg.min_similarity
+            app_q = float(np.clip((bc - lo) / max(cfg.similarity_span, 1e-6), 0.0, 1.0))
+            colour_q *= app_q
         motion_q = flow_q if not searching else 0.5
         score = colour_q * (0.6 + 0.4 * motion_q) * _border_factor(box, image.shape,
                                                                     cfg.border_px)
         if not np.all(np.isfinite(box)) or box[2] < 1 or box[3] < 1:
             box, score = self._box.copy(), 0.0
-        score = float(np.clip(score, 0.0, 1.0))
+        score = float(np.clip(score, 0.0, 1.0)) if self._distinct else 0.0
+        prev_centre = self._box[:2].copy()
         # align the representation with the previous box (continuity for the flow step)
         self._box = self._box + box_residual(box, self._box) if np.all(
             np.isfinite(self._box)) else box
         self._box = canonical_box(self._box)
         if score >= cfg.lost_score:
+            if self._lost == 0:
+                g = cfg.velocity_gain
+                self._vel = (1.0 - g) * self._vel + g * (self._box[:2] - prev_centre)
+            else:
+                self._vel = np.zeros(2)
             self._lost = 0
             self._good_box = self._box.copy()
             self._ref_area = 0.9 * self._ref_area + 0.1 * float(box[2] * box[3])
+            if sil is not None and accepted:
+                self._ref_fg_area = 0.9 * self._ref_fg_area + 0.1 * sil.area_px
             if sil is not None:
                 self._sil = sil if sil.box is not None else self._sil
                 model.update(sil.fg_idx if score > 0.8 else None, sil.bg_idx,
@@ -307,6 +464,19 @@ class FlowTracker:
             if sil is not None and sil.box is not None and accepted:
                 self._sil = sil
         return TrackResult(canonical_box(box), score, None)
+
+    def _consistent(self, sil: Silhouette | None, prop: np.ndarray) -> bool:
+        """Whether silhouette ``sil`` passes the tracking acceptance test around ``prop (5,)``."""
+        cfg = self.config
+        if sil is None or sil.box is None:
+            return False
+        pa = max(float(prop[2] * prop[3]), 1.0)
+        size_ok = float(sil.box[2] * sil.box[3]) / pa
+        ref = float(sil.box[2] * sil.box[3]) / max(self._ref_area, 1.0)
+        shift = float(np.hypot(*(sil.box[:2] - prop[:2]))) / max(prop[2], prop[3], 1.0)
+        return bool(1.0 / cfg.max_area_ratio < size_ok < cfg.max_area_ratio
+                    and ref < cfg.max_ref_ratio and shift < cfg.max_centre_shift
+                    and sil.area_px / pa > 0.02)
 
     def _fg_share(self, sil: Silhouette, box: np.ndarray) -> float:
         """Share of the reported box's area covered by the silhouette."""

@@ -37,6 +37,7 @@ __all__ = [
     "crop_roi",
     "extract_silhouette",
     "make_roi",
+    "ring_foreground_share",
 ]
 
 
@@ -55,6 +56,13 @@ class SilhouetteConfig:
         max_side: the ROI is downscaled so that its longer side is at most this (px).
         fg_rate: foreground histogram learning rate per confident frame.
         bg_rate: background histogram learning rate per frame.
+        bg_prior: background mass spread uniformly over all bins (as a multiple of one bin's
+            share, ``1 / B``): colours seen in neither histogram count as background (the
+            surroundings are larger and more varied than the object), and rare object colours
+            need stronger evidence.
+        init_bg_subtract: at init the box's colour counts, less this share of the box's area
+            distributed like the background ring, make the object histogram (a box around a
+            sparse object such as a quadrotor is half background).
     """
 
     bins_log2: int = 4
@@ -66,6 +74,8 @@ class SilhouetteConfig:
     max_side: int = 128
     fg_rate: float = 0.02
     bg_rate: float = 0.3
+    bg_prior: float = 1.0
+    init_bg_subtract: float = 0.0
 
     def __post_init__(self) -> None:
         if not 2 <= self.bins_log2 <= 6:
@@ -191,15 +201,28 @@ class ColourModel:
                           roi.size).astype(bool)
         fg = np.bincount(idx[inner], minlength=nbins).astype(np.float64)
         bg = np.bincount(idx[~outer], minlength=nbins).astype(np.float64)
+        if config.init_bg_subtract > 0 and bg.sum() > 0:
+            sub = np.maximum(fg - config.init_bg_subtract * fg.sum() * bg / bg.sum(), 0.0)
+            if sub.sum() > 0.05 * fg.sum():
+                fg = sub
         return cls(fg / max(fg.sum(), 1.0), bg / max(bg.sum(), 1.0), config)
 
     def _make_lut(self) -> np.ndarray:
         eps = 1e-6
-        return ((self.fg + eps) / (self.fg + self.bg + 2 * eps)).astype(np.float32)
+        u = self.config.bg_prior / self.fg.shape[0]
+        return ((self.fg + eps) / (self.fg + self.bg + u + 2 * eps)).astype(np.float32)
 
     def probability(self, idx: np.ndarray) -> np.ndarray:
         """Foreground probability of histogram bins ``idx (...)`` -> ``(...) float32``."""
         return self._lut[idx]
+
+    def similarity(self, idx: np.ndarray) -> float:
+        """Bhattacharyya coefficient in [0, 1] of the histogram of the bins ``idx (n,)`` (e.g. a
+        silhouette's pixels) and the object histogram."""
+        if idx.size == 0:
+            return 0.0
+        h = np.bincount(idx, minlength=self.fg.shape[0]).astype(np.float64)
+        return float(np.sum(np.sqrt(h / h.sum() * self.fg)))
 
     def update(self, fg_idx: np.ndarray | None, bg_idx: np.ndarray | None,
                fg_rate: float, bg_rate: float) -> None:
@@ -236,6 +259,29 @@ class Silhouette:
     mask: np.ndarray
     fg_idx: np.ndarray
     bg_idx: np.ndarray
+
+
+def ring_foreground_share(image: np.ndarray, box: np.ndarray, model: ColourModel,
+                          inner: float = 0.15, outer: float = 0.45) -> float:
+    """Share of foreground-coloured pixels in the ring between angled ``box (5,)`` grown by
+    ``inner`` and by ``outer`` x its larger side (full-image px).
+
+    A distinct object has almost none (< 0.15 on the rendered sequences); a box over part of a
+    larger surface (e.g. an object hidden behind a wall at init) has many, since its colours go on
+    around the box.
+    """
+    cfg = model.config
+    roi = make_roi(box, outer, cfg.search_pad_px, image.shape, 2 * cfg.max_side)
+    if roi is None:
+        return 1.0
+    prob = model.probability(colour_index(crop_roi(image, roi), cfg.bins_log2))
+    b = _scale_box(box, roi)
+    pad = cfg.search_pad_px * roi.scale
+    ring = (_box_mask(_grow(b, outer, pad), roi.size).astype(bool)
+            & ~_box_mask(_grow(b, inner, pad), roi.size).astype(bool))
+    if not ring.any():
+        return 1.0
+    return float(np.mean(prob[ring] > cfg.threshold))
 
 
 _KERNEL3 = np.ones((3, 3), np.uint8)
