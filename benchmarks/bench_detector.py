@@ -29,9 +29,10 @@ from raptor.frontend.detect.yolo_onnx import YoloOnnxDetector
 
 
 def render_eval_set(out: Path, count: int, seed: int) -> Path:
-    from raptor.sim.dataset import DatasetConfig, write_yolo_dataset
+    from raptor.sim.dataset import write_yolo_dataset
 
-    write_yolo_dataset(out, count, seed=seed, config=DatasetConfig(val_fraction=0.0))
+    # Both splits of this freshly rendered set are scored: none of it was seen in training.
+    write_yolo_dataset(out, count, seed=seed)
     return out
 
 
