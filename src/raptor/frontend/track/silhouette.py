@@ -16,7 +16,8 @@ Method (all on a small region of interest, downscaled so its longer side is at m
    threshold at ``threshold``, a 3x3 closing, connected components.
 3. The silhouette is the union of the components whose centroid lies inside the expected box and
    whose area is at least ``min_component`` of it (a quadrotor's propellers and body are separate
-   blobs), and the box is ``cv2.minAreaRect`` of their pixel squares, in full-image pixels.
+   blobs), and the box is ``cv2.minAreaRect`` of their boundary pixel centres grown by half a
+   pixel on each side (the continuous outline), in full-image pixels.
 """
 
 from __future__ import annotations
@@ -285,7 +286,6 @@ def ring_foreground_share(image: np.ndarray, box: np.ndarray, model: ColourModel
 
 
 _KERNEL3 = np.ones((3, 3), np.uint8)
-_CORNERS = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
 
 
 def extract_silhouette(image: np.ndarray, box: np.ndarray, model: ColourModel,
@@ -344,10 +344,12 @@ def extract_silhouette(image: np.ndarray, box: np.ndarray, model: ColourModel,
     mask = lut[labels].astype(np.uint8)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     pts = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float64)
-    corners = (pts[:, None, :] + _CORNERS[None]).reshape(-1, 2)
-    full = roi.to_full(corners - 0.0)
-    # a pixel square of the ROI spans 1/scale full pixels: corners map exactly with to_full
+    # The mask samples the object at pixel centres, so the continuous outline lies about half a
+    # (ROI) pixel beyond the boundary pixels' centres: the min-area box of those centres, each
+    # side moved out by half a pixel (the rule gt_boxes.csv uses, raptor.sim.render).
+    full = roi.to_full(pts)
     (cx, cy), (w, h), deg = cv2.minAreaRect(full.astype(np.float32))
-    out = canonical_box(np.array([cx, cy, w, h, np.deg2rad(deg)]))
+    pad = 1.0 / roi.scale
+    out = canonical_box(np.array([cx, cy, w + pad, h + pad, np.deg2rad(deg)]))
     area = float(areas[sel].sum()) / roi.scale ** 2
     return Silhouette(out, fg_share, area, roi, mask, idx[mask.astype(bool)], bg_idx)
