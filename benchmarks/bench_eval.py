@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
+from _timing import best_time
 from raptor.camera import Camera
 from raptor.eval import EvalConfig, evaluate, write_report
 from raptor.io import FrameTable, PoseTable, Sequence
@@ -57,15 +57,6 @@ def _make(n_frames: int, n_objects: int, seed: int = 0) -> tuple[Sequence, PoseT
     return seq, poses
 
 
-def _best(fn: object, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()  # type: ignore[operator]
-        times.append(time.perf_counter() - start)
-    return min(times)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeat", type=int, default=3)
@@ -77,11 +68,11 @@ def main() -> None:
     print("|---:|---:|---:|---:|---:|")
     for n_frames, n_objects in ((1000, 1), (1000, 10), (10000, 10)):
         seq, poses = _make(n_frames, n_objects)
-        t_eval = _best(lambda: evaluate(seq, poses), args.repeat)  # noqa: B023
-        t_nocs = _best(lambda: evaluate(seq, poses, EvalConfig(protocol="nocs")), args.repeat)  # noqa: B023
+        t_eval = best_time(lambda: evaluate(seq, poses), args.repeat)  # noqa: B023
+        t_nocs = best_time(lambda: evaluate(seq, poses, EvalConfig(protocol="nocs")), args.repeat)  # noqa: B023
         report = evaluate(seq, poses)
         with tempfile.TemporaryDirectory() as tmp:
-            t_write = _best(lambda: write_report(report, tmp), 2)  # noqa: B023
+            t_write = best_time(lambda: write_report(report, tmp), 2)  # noqa: B023
         print(
             f"| {n_frames * n_objects} | {n_objects} | {t_eval * 1e3:.1f} | {t_nocs * 1e3:.1f} "
             f"| {t_write * 1e3:.0f} |"

@@ -7,12 +7,11 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from _timing import best_time
 from raptor.camera import Camera
 from raptor.io import (
     BoxTable,
@@ -26,15 +25,6 @@ from raptor.io import (
     write_sequence,
 )
 from raptor.objects import builtin_classes
-
-
-def _best(fn: Callable[[], object], repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def _tables(m: int, n_objects: int = 5, seed: int = 0) -> tuple[FrameTable, BoxTable, PoseTable]:
@@ -76,20 +66,20 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             root = Path(tmp)
             bpath, ppath = root / "b.csv", root / "poses.csv"
-            t_wb = _best(lambda: write_boxes(bpath, boxes), args.repeat)  # noqa: B023
-            t_rb = _best(
+            t_wb = best_time(lambda: write_boxes(bpath, boxes), args.repeat)  # noqa: B023
+            t_rb = best_time(
                 lambda: read_boxes(bpath, frames=frames, classes=classes),  # noqa: B023
                 args.repeat,
             )
-            t_wp = _best(lambda: write_poses(ppath, poses), args.repeat)  # noqa: B023
-            t_rp = _best(lambda: read_poses(ppath, frames=frames), args.repeat)  # noqa: B023
+            t_wp = best_time(lambda: write_poses(ppath, poses), args.repeat)  # noqa: B023
+            t_rp = best_time(lambda: read_poses(ppath, frames=frames), args.repeat)  # noqa: B023
             gt = PoseTable(poses.frame, poses.timestamp, poses.object_id, poses.class_name,
                            np.nan_to_num(poses.position), np.where(
                                np.isnan(poses.quat_xyzw), [0.0, 0.0, 0.0, 1.0], poses.quat_xyzw))
             seq = root / "seq"
             write_sequence(seq, camera, {n: classes[n] for n in set(boxes.class_name.tolist())},
                            frames, boxes=boxes, gt=gt)
-            t_load = _best(lambda: load_sequence(seq), args.repeat)  # noqa: B023
+            t_load = best_time(lambda: load_sequence(seq), args.repeat)  # noqa: B023
             size = bpath.stat().st_size / 1e6
         print(f"| {m} | {t_wb * 1e3:.0f} | {t_rb * 1e3:.0f} | {t_wp * 1e3:.0f} | "
               f"{t_rp * 1e3:.0f} | {t_load * 1e3:.0f} | {size:.1f} |")

@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from _timing import best_time
 from raptor.sim import (
     BoxNoise,
     SimConfig,
@@ -27,15 +26,6 @@ from raptor.sim import (
     simulate_boxes,
     write_simulated_sequence,
 )
-
-
-def _best(fn: Callable[[], object], repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main() -> None:
@@ -56,13 +46,13 @@ def main() -> None:
         config = SimConfig(scenario=name, seed=0, frames=frames, n_objects=n_obj)
         scn = make_scenario(config)
         simulate_boxes(scn, BoxNoise(), np.random.default_rng(0))  # warm-up
-        t_make = _best(lambda: make_scenario(config), args.repeat)  # noqa: B023
-        t_boxes = _best(
+        t_make = best_time(lambda: make_scenario(config), args.repeat)  # noqa: B023
+        t_boxes = best_time(
             lambda: simulate_boxes(scn, BoxNoise(), np.random.default_rng(0)),  # noqa: B023
             args.repeat,
         )
         with tempfile.TemporaryDirectory() as tmp:
-            t_write = _best(
+            t_write = best_time(
                 lambda: write_simulated_sequence(config, Path(tmp) / "seq"),  # noqa: B023
                 args.repeat,
             )
