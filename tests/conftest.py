@@ -19,11 +19,19 @@ frame 0. Constants describing it are available as attributes of the factory
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# CI runs the property tests on a fixed set of examples (derandomize), so a CI result does not
+# depend on the run; locally hypothesis explores new random examples each time.
+settings.register_profile("ci", derandomize=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 TINY_WIDTH, TINY_HEIGHT = 640, 480
 TINY_FX = TINY_FY = 500.0

@@ -417,7 +417,9 @@ def test_min_area_rect_of_projected_box() -> None:
 point_sets = arrays(
     np.float64,
     st.tuples(st.integers(1, 30), st.just(2)),
-    elements=st.floats(-1000.0, 1000.0, allow_nan=False, width=32),
+    # no subnormals: at ~1e-45 a tie between equal-area rectangles is broken by rounding of
+    # the points' coordinates relative to the first point, which depends on their order
+    elements=st.floats(-1000.0, 1000.0, allow_nan=False, allow_subnormal=False, width=32),
 )
 
 
