@@ -35,3 +35,23 @@ def progress(
                     file=sys.stderr,
                     flush=True,
                 )
+
+
+def parse_key_values(
+    items: list[str], option: str, form: str, allowed: tuple[str, ...] | None = None
+) -> dict[str, str]:
+    """``["a=1", "b=2"]`` -> ``{"a": "1", "b": "2"}`` for a repeatable ``--option KEY=VALUE``.
+
+    Raises :class:`raptor.errors.InputError` (``"<option> expects <form>, got '<item>'"``) for an
+    item without ``=``, with an empty side, or, when ``allowed`` is given, whose value is not one
+    of ``allowed``.
+    """
+    from raptor.errors import InputError
+
+    out: dict[str, str] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key or not value or (allowed is not None and value not in allowed):
+            raise InputError(f"{option} expects {form}, got {item!r}")
+        out[key] = value
+    return out

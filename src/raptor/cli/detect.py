@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from raptor.errors import InputError
+from raptor.cli._common import parse_key_values
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -56,13 +56,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _parse_map(items: list[str]) -> dict[str, str]:
-    out: dict[str, str] = {}
-    for item in items:
-        src, sep, dst = item.partition("=")
-        if not sep or not src or not dst:
-            raise InputError(f"--map expects MODEL=RAPTOR, got {item!r}")
-        out[src] = dst
-    return out
+    return parse_key_values(items, "--map", "MODEL=RAPTOR")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from raptor.cli._common import parse_key_values
 from raptor.errors import InputError
 
 
@@ -52,13 +53,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def parse_symmetric(items: list[str]) -> dict[str, str]:
     """``["quadrotor=z", ...]`` -> ``{"quadrotor": "z", ...}``."""
-    out: dict[str, str] = {}
-    for item in items:
-        name, sep, axis = item.partition("=")
-        if not sep or not name or axis not in ("x", "y", "z", "none"):
-            raise InputError(f"--symmetric expects CLASS=x|y|z|none, got {item!r}")
-        out[name] = axis
-    return out
+    return parse_key_values(items, "--symmetric", "CLASS=x|y|z|none", ("x", "y", "z", "none"))
 
 
 def _run_boxes(args: argparse.Namespace) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from raptor.cli._common import parse_key_values
 from raptor.errors import InputError
 
 
@@ -58,13 +59,7 @@ def parse_init_box(text: str) -> tuple[float, float, float, float, float]:
 
 def parse_models(items: list[str]) -> dict[str, str]:
     """``["net=vit.onnx"]`` -> ``{"net": "vit.onnx"}``."""
-    out: dict[str, str] = {}
-    for item in items:
-        key, sep, path = item.partition("=")
-        if not sep or not key or not path:
-            raise InputError(f"--model expects KEY=PATH, got {item!r}")
-        out[key] = path
-    return out
+    return parse_key_values(items, "--model", "KEY=PATH")
 
 
 def run(args: argparse.Namespace) -> int:
