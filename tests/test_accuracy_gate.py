@@ -3,10 +3,10 @@
 Thresholds sit with a margin (about 1.5x, at least a few mm / a degree) above the errors measured
 when the gate was set (150 frames each):
 
-* drone seed 7 with camera poses (ego; ``quadrotor`` dynamics + mirror test): 0.063 m / 2.95 deg
-  median, 88.7 % coverage (0.076 m / 4.6 deg with the earlier constant-velocity model);
-  without them (level camera, upright prior): 0.122 m / 4.4 deg, 88.7 % (0.083 m / 5.2 deg
-  before: the level-camera "up" is only approximate, so the thrust coupling costs depth here);
+* drone seed 7 with camera poses (ego; ``quadrotor`` dynamics + mirror test): 0.043 m / 3.00 deg
+  median, 88.7 % coverage (0.063 m / 2.95 deg before the drone's noise was re-tuned and the
+  mirror twin reflected in the line of sight; 0.076 m / 4.6 deg with the constant-velocity
+  model); without them (level camera, upright prior): 0.112 m / 4.50 deg, 86.7 %;
 * tabletop can seed 8 with ego: 0.8 mm / 0.26 deg, 100 %; tabletop camera seed 9 with ego:
   1.5 mm / 1.0 deg, 100 %.
 
@@ -29,7 +29,7 @@ from raptor.sim import SimConfig, write_simulated_sequence
 CASES = [
     # scenario, seed, class, ego, max median translation (m), max median rotation (deg),
     # min coverage
-    ("drone", 7, None, True, 0.095, 4.5, 0.85),
+    ("drone", 7, None, True, 0.07, 4.5, 0.85),
     ("drone", 7, None, False, 0.18, 6.5, 0.85),
     ("tabletop", 8, "can", True, 0.004, 1.5, 0.98),
     ("tabletop", 9, "camera", True, 0.004, 2.0, 0.98),

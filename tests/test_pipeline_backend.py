@@ -11,6 +11,7 @@ import pytest
 
 from raptor.cli import main as cli_main
 from raptor.eval import EvalConfig, evaluate
+from raptor.filter.manifold import boxminus
 from raptor.geometry import min_area_rect, transform_points
 from raptor.io import Sequence, load_sequence, read_poses, read_tum
 from raptor.pipeline import (
@@ -315,3 +316,63 @@ def test_cli_ego_in_boxes_mode(tmp_path: Path, capsys: pytest.CaptureFixture[str
         rc = cli_main(["track", str(seq_dir), "--out", str(tmp_path / "bad"), "--ego", ego])
         err = capsys.readouterr().err
         assert rc == 2 and ("camera_poses" in err or "nope.txt" in err)
+
+
+@pytest.fixture(scope="module")
+def drone_ego(tmp_path_factory: pytest.TempPathFactory) -> Sequence:
+    return _sim(tmp_path_factory.mktemp("drone"), "seq", scenario="drone", seed=7, frames=150)
+
+
+def _drone_run(seq: Sequence, **kw: object) -> tuple[list[int], list[bool], object]:
+    """Step the drone sequence with ego poses; per frame: the track's flip count and whether a
+    twin hypothesis is running."""
+    cfg = BackendConfig(ego_poses=seq.root / "camera_poses.txt", **kw)  # type: ignore[arg-type]
+    backend = make_backend(seq, cfg)
+    flips, twins = [], []
+    for _ in iter_frames(backend, seq.frames, seq.boxes):
+        tr = backend._tracks.get(0)
+        flips.append(0 if tr is None else tr.flips)
+        twins.append(tr is not None and tr.twin is not None)
+    return flips, twins, backend.result()
+
+
+def test_mirror_twin_only_runs_when_distinct(drone_ego: Sequence) -> None:
+    # with an unreachable minimum separation no twin is ever started (and the run equals the
+    # one with the test disabled); with the default one twins run for part of the sequence
+    _, twins_never, res_never = _drone_run(drone_ego, mirror_min_separation=4.0)
+    _, _, res_off = _drone_run(drone_ego, mirror_window_s=0.0)
+    assert not any(twins_never)
+    np.testing.assert_allclose(res_never.poses.position, res_off.poses.position)  # type: ignore[attr-defined]
+    _, twins, _ = _drone_run(drone_ego)
+    assert 0.1 < np.mean(twins) < 1.0
+
+
+def test_reported_covariance_covers_the_mirrored_lean(drone_ego: Sequence) -> None:
+    # while a twin runs, the reported covariance is the mixture's second moment about the
+    # filter's mean, (1 - p) P + p (P_twin + d d^T); without a twin it is the filter's own
+    cfg = BackendConfig(ego_poses=drone_ego.root / "camera_poses.txt")
+    backend = make_backend(drone_ego, cfg)
+    checked = 0
+    for rec in iter_frames(backend, drone_ego.frames, drone_ego.boxes):
+        tr = backend._tracks.get(0)
+        if tr is None or tr.ukf is None:
+            continue
+        x, P = backend._reported(tr)
+        est = rec.estimates[0]
+        np.testing.assert_allclose(x[0:3], est.position)
+        np.testing.assert_allclose(np.sqrt(np.diag(P))[6:9], est.rotation_std)
+        P_filter = tr.ukf.covariance
+        if tr.twin is None:
+            np.testing.assert_array_equal(P, P_filter)
+            continue
+        p = 1.0 / (1.0 + math.exp(min(tr.llr, 700.0)))
+        d = boxminus(tr.twin.state, tr.ukf.state)
+        np.testing.assert_allclose(
+            P, (1 - p) * P_filter + p * (tr.twin.covariance + np.outer(d, d)), atol=1e-15
+        )
+        # the variance along the twin's offset is at least p |d|^2: the lean that the boxes
+        # have not ruled out is inside the reported uncertainty
+        u = d / np.linalg.norm(d)
+        assert float(u @ P @ u) >= p * float(d @ d) * (1 - 1e-9)
+        checked += 1
+    assert checked > 10

@@ -31,12 +31,13 @@ classes:
     dynamics: quadrotor
     noise:
       meas_std: [1.5, 1.5, 2.0, 2.0, 0.03]
-      accel_std: 0.5
-      ang_accel_std: 0.3
+      accel_std: 0.3
+      ang_accel_std: 0.2
       init_pos_std: 0.3
-      init_vel_std: 0.1
+      # a drone may already be flying when it is first seen (or seen again): 1 m/s, 0.3 rad/s
+      init_vel_std: 1.0
       init_rot_std: 0.3
-      init_angvel_std: 0.1
+      init_angvel_std: 0.3
     aspect_ratio: [1.0, 5.0]
 
   # Tabletop (NOCS) classes are static in the world; the small process noise lets the relative

@@ -64,6 +64,7 @@ from raptor.filter import (
     available_dynamics,
     get_dynamics,
 )
+from raptor.filter.manifold import boxminus
 from raptor.geometry import matrix_from_quat, quat_normalize
 from raptor.io import BoxTable, FrameTable, PoseTable, Sequence, TumTrajectory, read_tum
 from raptor.objects import ObjectClass
@@ -121,13 +122,19 @@ class BackendConfig:
             velocity and angular-rate std-devs (a track starts with zero apparent velocity, but
             a moving camera gives a static object an apparent velocity).
         mirror_window_s: for classes whose dynamics couples the lean to the motion
-            (``quadrotor``) and whose up is known (ego poses or ``level_camera``): every
-            ``mirror_window_s`` seconds a twin filter is started with the lean mirrored in the
-            line of sight (:meth:`PoseUKF.reflected_tilt`; one box cannot tell a lean toward the
-            camera from one away from it), run on the same boxes, and the filter replaced by the
-            twin when the twin explains the window's boxes better by more than
-            ``mirror_margin`` (log-likelihood). 0 disables the test.
+            (``quadrotor``) and whose up is known (ego poses or ``level_camera``): a twin filter
+            with the lean mirrored in the line of sight (:meth:`PoseUKF.reflected_tilt`; under
+            orthographic projection the two outlines are the same, so one box cannot tell a
+            lean toward the camera from one away from it) is run on the same boxes for
+            ``mirror_window_s`` seconds; the filter is replaced by the twin when the twin
+            explains the window's boxes better by more than ``mirror_margin``
+            (log-likelihood); then a new twin is started. While a twin runs, the reported
+            covariance is the two-hypothesis mixture's (see :meth:`BoxBackend._reported`).
+            0 disables the test.
         mirror_margin: the log-likelihood margin (natural log) for the switch.
+        mirror_min_separation: a twin is started only when it is at least this far (rad) from
+            the filter's lean (twice the lean along the line of sight): near zero lean the two
+            coincide and comparing them says nothing, so the test waits until the lean grows.
     """
 
     ukf: UKFConfig = field(default_factory=UKFConfig)
@@ -147,6 +154,7 @@ class BackendConfig:
     camera_angvel_std: float = 0.7
     mirror_window_s: float = 0.5
     mirror_margin: float = 3.0
+    mirror_min_separation: float = 0.1
 
     def __post_init__(self) -> None:
         if not self.lost_after_s > 0:
@@ -569,19 +577,25 @@ class BoxBackend:
             self._upright_ukf(twin, tr.obj, cam_now)
             if box is not None and res is not None:
                 tr.llr += _log_likelihood(res) - _log_likelihood(twin.update(box))
-        if twin is None or timestamp - tr.t_twin >= self.config.mirror_window_s:
-            if twin is not None and tr.llr < -self.config.mirror_margin:
+        if twin is not None and timestamp - tr.t_twin >= self.config.mirror_window_s:
+            if tr.llr < -self.config.mirror_margin:
                 tr.ukf = twin
                 tr.flips += 1
-            up = self._up_cam(cam_now)
-            assert up is not None
+            tr.twin = twin = None
+        if twin is None:
+            # the mirror image of the lean in the line of sight (the outline of the object
+            # under orthographic projection is the same); only a distinct twin is worth running:
+            # near a lean of zero along the line of sight the two hypotheses coincide, and the
+            # branch is decided when the lean grows again
             los = tr.ukf.position / max(float(np.linalg.norm(tr.ukf.position)), 1e-9)
-            n = los - float(los @ up) * up
-            tr.twin = (
-                tr.ukf.reflected_tilt(n) if float(np.linalg.norm(n)) > 1e-6 else None
-            )
-            tr.llr = 0.0
-            tr.t_twin = timestamp
+            up_axis = tr.obj.up_axis
+            assert up_axis is not None
+            u = matrix_from_quat(tr.ukf.quaternion) @ np.asarray(up_axis, dtype=np.float64)
+            separation = 2.0 * math.asin(min(1.0, abs(float(u @ los))))
+            if separation >= self.config.mirror_min_separation:
+                tr.twin = tr.ukf.reflected_tilt(los)
+                tr.llr = 0.0
+                tr.t_twin = timestamp
 
     @staticmethod
     def _to_frame(
@@ -737,15 +751,41 @@ class BoxBackend:
                 frame, timestamp, tr.object_id, tr.obj.name, STATUS_LOST, _nan(3), _nan(4),
                 _nan(3), _nan(3), None, outcome, d2,
             )
-        std = tr.ukf.std
-        pos_std, rot_std = std.position, std.rotation
-        cov = np.array(tr.ukf.covariance, dtype=float) if self.config.record_covariance else None
+        x, P = self._reported(tr)
+        d = np.sqrt(np.diag(P))
+        pos_std, rot_std = d[0:3], d[6:9]
+        cov = P if self.config.record_covariance else None
         return ObjectEstimate(
-            frame, timestamp, tr.object_id, tr.obj.name, status,
-            np.array(tr.ukf.position, dtype=float), np.array(tr.ukf.quaternion, dtype=float),
+            frame, timestamp, tr.object_id, tr.obj.name, status, x[0:3].copy(), x[6:10].copy(),
             np.asarray(pos_std, dtype=float).copy(), np.asarray(rot_std, dtype=float).copy(),
             cov, outcome, d2,
         )
+
+    @staticmethod
+    def _reported(tr: _Track) -> tuple[np.ndarray, np.ndarray]:
+        """The reported state ``x (13,)`` (the filter's) and covariance ``P (12, 12)``.
+
+        While a mirrored-lean twin runs (``mirror_window_s``), the two hypotheses form a
+        mixture: the twin has probability ``p = 1 / (1 + exp(llr))`` from the likelihood ratio of
+        the boxes since it started, and the reported covariance is the mixture's second moment
+        about the filter's mean, ``(1 - p) P + p (P_twin + d d^T)`` with ``d = x_twin [-] x``: the
+        uncertainty a box cannot resolve (a lean toward the camera or away from it) is reported
+        instead of hidden. The mean stays the filter's (a blend of the two leans would be
+        neither).
+        """
+        assert tr.ukf is not None
+        x = np.array(tr.ukf.state, dtype=float)
+        P = np.array(tr.ukf.covariance, dtype=float)
+        twin = tr.twin
+        if twin is None:
+            return x, P
+        p = 1.0 / (1.0 + math.exp(min(tr.llr, 700.0)))
+        if p < 1e-9:
+            return x, P
+        d = boxminus(twin.state, x)
+        mix: np.ndarray = (1.0 - p) * P + p * (np.array(twin.covariance, dtype=float)
+                                                 + np.outer(d, d))
+        return x, 0.5 * (mix + mix.T)
 
     # ---------------------------------------------------------------- results
     def result(self) -> TrackingResult:
