@@ -5,10 +5,12 @@ costs.
 
     .venv/bin/python benchmarks/bench_loop.py [--seeds 10] [--frames 300] [--cache DIR]
         [--detectors default,oracle] [--skip-protocol] [--skip-speed] [--skip-accuracy]
+        [--first-seed 1000] [--scenarios drone,tabletop]
 
-Seeds 1000.. are not used in any tuning. Sequences are rendered once into ``--cache`` as JPEG
-images (``RenderConfig(image_format="jpg")``, as ``raptor simulate --render --image-format jpg``)
-so that image decoding does not dominate the speed run.
+Seeds 1000.. are not used in any tuning (tune on ``--first-seed 0``). Sequences are rendered
+once into ``--cache`` as JPEG images (``RenderConfig(image_format="jpg")``, as
+``raptor simulate --render --image-format jpg``) so that image decoding does not dominate the
+speed run.
 """
 
 from __future__ import annotations
@@ -202,18 +204,21 @@ def _table(rows: list[tuple[str, int, dict[str, Any]]]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--first-seed", type=int, default=1000,
+                    help="first seed (1000.. are held out; tune on 0..)")
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--cache", type=Path, default=Path("runs/bench_loop"))
     ap.add_argument("--detectors", default="default,oracle")
+    ap.add_argument("--scenarios", default="drone,tabletop")
     ap.add_argument("--skip-protocol", action="store_true")
     ap.add_argument("--skip-speed", action="store_true")
     ap.add_argument("--skip-accuracy", action="store_true")
     a = ap.parse_args()
     kinds = [k for k in a.detectors.split(",") if k]
-    seeds = range(1000, 1000 + a.seeds)
+    seeds = range(a.first_seed, a.first_seed + a.seeds)
     for kind in [] if a.skip_accuracy else kinds:
         rows = []
-        for scenario in ("drone", "tabletop"):
+        for scenario in [c for c in a.scenarios.split(",") if c]:
             for seed in seeds:
                 root = _render(a.cache, scenario, seed, a.frames)
                 rows.append((scenario, seed, _run(root, scenario, kind)))
@@ -225,12 +230,12 @@ def main() -> None:
         print(f"\n### Protocol mode (init.csv, no detection), {len(errs)} tabletop seeds\n")
         print(_nocs_table(errs), flush=True)
     if not a.skip_speed:
-        root = _render(a.cache, "drone", 1000, a.frames)
+        root = _render(a.cache, "drone", a.first_seed, a.frames)
         for kind in kinds:
             print()
             print(_speed(root, kind), flush=True)
         # the real detector tracking one object (it finds the tabletop objects)
-        table = _render(a.cache, "tabletop", 1005, a.frames)
+        table = _render(a.cache, "tabletop", a.first_seed + 5, a.frames)
         for kind in kinds:
             print()
             print(_speed(table, kind, "tabletop"), flush=True)

@@ -18,6 +18,15 @@ Per frame, for every live track:
    *measured* box (the truncated-box rule, :func:`measured_box_in_view`): the same z-tests with
    the measurement noise ``R`` instead of ``S``; a box that passes is complete and updates the
    filter, a box that touches the border may be cut and does not.
+4. **Partly hidden boxes** (``partial_z``, off by default). Before the gate, a tracker box much
+   *smaller* than the prediction is held back: when ``(w - w_hat) / sqrt(S_ww)`` or
+   ``(h - h_hat) / sqrt(S_hh)`` is below ``-partial_z``, the object is most likely partly
+   hidden (behind an occluder the tracker sees only the visible part, whose box is short on the
+   hidden side, and a short box reads as a far object). The box does not update the filter
+   (outcome ``partial``, status ``predicted``); the track stays in tracking mode and is not
+   confirmed by it (a box that stays short for ``lost_after_s`` drops the track and the
+   detector takes over). One-sided: hiding only shrinks a box; a larger box is the gate's
+   business (drift onto the background, a merged blob).
 
 **Detection** runs when a track is in detection mode, when there is no live track, and every
 ``redetect_period_s`` (drift correction and new objects). Detections pass the detection checks
@@ -74,7 +83,7 @@ from raptor.filter import GateResult, GateStatus, PoseUKF, UKFConfig, edge_z_sco
 from raptor.frontend.detect import Detection, Detector, DetectorConfig
 from raptor.frontend.detect.checks import DetectionCheckConfig, check_detections
 from raptor.frontend.track import BoxTracker, TrackPrior, make_tracker
-from raptor.geometry import box_corners
+from raptor.geometry import box_corners, box_residual
 from raptor.io import BoxTable, PoseTable, TumTrajectory
 from raptor.objects import ObjectClass
 from raptor.pipeline.backend import (
@@ -93,6 +102,7 @@ from raptor.pipeline.sources import Frame, FrameSource, SkippedFrame
 from raptor.pipeline.timing import StageStats, StageTimer
 
 __all__ = [
+    "OUTCOME_PARTIAL",
     "SOURCE_DETECTOR",
     "SOURCE_TRACKER",
     "BoxCsvSink",
@@ -109,6 +119,7 @@ __all__ = [
     "aabb_of_box",
     "detection_aabb",
     "load_ego_poses",
+    "looks_partial",
     "measured_box_in_view",
 ]
 
@@ -117,6 +128,9 @@ log = logging.getLogger(__name__)
 #: Sources of a measurement (boxes.csv ``source`` column).
 SOURCE_DETECTOR = "detector"
 SOURCE_TRACKER = "tracker"
+
+#: Outcome of a tracker box held back as partly hidden (``LoopConfig.partial_z``).
+OUTCOME_PARTIAL = "partial"
 
 #: Track modes.
 _MODE_TRACK = "track"
@@ -167,6 +181,11 @@ class LoopConfig:
             detection by less than this IoU re-starts its tracker on the detection.
         max_consecutive_rejections: after this many rejected tracker boxes in a row, with the
             detector agreeing with the tracker, the filter is re-initialised from the box.
+        partial_z: a tracker box whose width or height is this many predicted standard
+            deviations (``sqrt(S)``) below the prediction is taken as partly hidden and does not
+            update the filter (module docstring, step 4); None (the default) disables the test.
+            On the rendered drone tuning seeds 0-9 it did not pay: 2.5 cost coverage and
+            accuracy (4.0 -> 5.0 % of range), 4.0 was neutral (4.1 %).
     """
 
     backend: BackendConfig = field(default_factory=_default_backend)
@@ -189,6 +208,7 @@ class LoopConfig:
     overlap_iou: float = 0.3
     drift_iou: float = 0.5
     max_consecutive_rejections: int = 5
+    partial_z: float | None = None
 
     def __post_init__(self) -> None:
         if not self.redetect_period_s > 0:
@@ -201,6 +221,8 @@ class LoopConfig:
             raise InputError("assoc_gate_probability must be in (0, 1)")
         if self.max_tracks_per_class is not None and self.max_tracks_per_class < 1:
             raise InputError("max_tracks_per_class must be >= 1")
+        if self.partial_z is not None and not self.partial_z > 0:
+            raise InputError(f"partial_z must be > 0 or None, got {self.partial_z}")
 
 
 # -------------------------------------------------------------------------------- results
@@ -410,6 +432,19 @@ def measured_box_in_view(
     z = edge_z_scores(np.asarray(box, dtype=np.float64).reshape(5), R, camera.width,
                       camera.height, margin_px)
     return bool(np.all(np.isfinite(z)) and float(z.min()) >= z_threshold)
+
+
+def looks_partial(box: np.ndarray, z_hat: np.ndarray, S: np.ndarray, z_threshold: float) -> bool:
+    """Whether the measured angled ``box (5,)`` is too short to be the whole object: its width
+    or height (taken in the representation nearest the predicted box ``z_hat (5,)``) is more than
+    ``z_threshold`` predicted standard deviations (``sqrt`` of the innovation covariance
+    ``S (5, 5)``'s diagonal) below the prediction. One-sided: an occluder only shrinks the box
+    the tracker sees."""
+    z = np.asarray(z_hat, dtype=np.float64).reshape(5)
+    r = box_residual(np.asarray(box, dtype=np.float64).reshape(5), z)
+    sd = np.sqrt(np.maximum(np.diag(np.asarray(S, dtype=np.float64).reshape(5, 5))[2:4], 1e-12))
+    zs = r[2:4] / sd
+    return bool(np.all(np.isfinite(zs)) and float(zs.min()) < -z_threshold)
 
 
 # -------------------------------------------------------------------------------- ego motion
@@ -631,6 +666,13 @@ class ImageLoop:
                     events.append(TrackEvent(fi, oid, "detect_mode",
                                              f"tracker score {res.score:.2f}"))
                 tr.mode = _MODE_DETECT
+                continue
+            if cfg.partial_z is not None and looks_partial(box, z_hat, S, cfg.partial_z):
+                # partly hidden: predict only, keep following the visible part
+                times["filter"] += clock() - t2
+                meas[oid] = LoopMeasurement(oid, tr.obj.name, box, float(res.score),
+                                            SOURCE_TRACKER, OUTCOME_PARTIAL, False)
+                tr.last_box = box
                 continue
             g = self._gated_update(tr.ukf, box)
             times["filter"] += clock() - t2

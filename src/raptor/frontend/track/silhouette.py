@@ -16,8 +16,24 @@ Method (all on a small region of interest, downscaled so its longer side is at m
    threshold at ``threshold``, a 3x3 closing, connected components.
 3. The silhouette is the union of the components whose centroid lies inside the expected box and
    whose area is at least ``min_component`` of it (a quadrotor's propellers and body are separate
-   blobs), and the box is ``cv2.minAreaRect`` of their boundary pixel centres grown by half a
-   pixel on each side (the continuous outline), in full-image pixels.
+   blobs).
+4. Outline (``edge_refine``, on by default): the outline is placed where the object covers half a
+   pixel, which is where the renderer's and the measurement model's outline lies. A camera's
+   optics, demosaicing, resampling and compression (and a renderer's antialiasing) spread every
+   edge over 1-3 px: the pixels just outside the outline carry a blend of object and background
+   colours, and such blends are in the object's colour histogram (the first box holds the
+   object's own blurred edges), so the classified mask is about one pixel too large all round
+   (on the rendered drone sequences: a full 1-px ring, boxes 5-15 % too large, depth 10 % too
+   near). Each pixel of the band around the mask's boundary gets a coverage estimate
+   ``alpha = (c - B) . (F - B) / |F - B|^2`` (linear mixing of the local object colour ``F``,
+   the mean of the mask's interior pixels nearby, and the local background colour ``B``, the
+   mean of the pixels well outside it; Gaussian-weighted, ``edge_sigma``); pixels of the band
+   with ``alpha < 0.5`` leave the mask, those with ``alpha >= 0.5`` join it. The outline is then
+   the 0.5 level of the coverage (linear interpolation between 4-neighbours across it), and the
+   box is ``cv2.minAreaRect`` of those sub-pixel crossing points, in full-image pixels. Where
+   the object and background colours are too close to tell (``|F - B| < edge_min_contrast``)
+   the classified mask is kept. Without refinement, the box is the min-area rectangle of the
+   boundary pixel centres grown by half a pixel on each side.
 """
 
 from __future__ import annotations
@@ -35,8 +51,10 @@ __all__ = [
     "Silhouette",
     "SilhouetteConfig",
     "colour_index",
+    "coverage_alpha",
     "crop_roi",
     "extract_silhouette",
+    "half_coverage_outline",
     "make_roi",
     "ring_foreground_share",
 ]
@@ -64,6 +82,12 @@ class SilhouetteConfig:
         init_bg_subtract: at init the box's colour counts, less this share of the box's area
             distributed like the background ring, make the object histogram (a box around a
             sparse object such as a quadrotor is half background).
+        edge_refine: place the outline at half coverage (step 4 of the module docstring)
+            instead of at the classified mask's pixel boundary.
+        edge_sigma: std (ROI px) of the Gaussian weights of the local object / background
+            colours of the coverage estimate.
+        edge_min_contrast: local object and background colours closer than this (8-bit DN,
+            Euclidean over the channels) leave the classified mask unchanged there.
     """
 
     bins_log2: int = 4
@@ -77,12 +101,19 @@ class SilhouetteConfig:
     bg_rate: float = 0.3
     bg_prior: float = 1.0
     init_bg_subtract: float = 0.0
+    edge_refine: bool = True
+    edge_sigma: float = 2.0
+    edge_min_contrast: float = 12.0
 
     def __post_init__(self) -> None:
         if not 2 <= self.bins_log2 <= 6:
             raise ValueError("bins_log2 must be in 2..6")
         if self.max_side < 16:
             raise ValueError("max_side must be >= 16")
+        if not self.edge_sigma > 0:
+            raise ValueError("edge_sigma must be > 0")
+        if self.edge_min_contrast < 0:
+            raise ValueError("edge_min_contrast must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -286,6 +317,104 @@ def ring_foreground_share(image: np.ndarray, box: np.ndarray, model: ColourModel
 
 
 _KERNEL3 = np.ones((3, 3), np.uint8)
+_KERNEL5 = np.ones((5, 5), np.uint8)
+
+
+def coverage_alpha(crop: np.ndarray, mask: np.ndarray, sigma: float = 2.0,
+                   min_contrast: float = 12.0, reach: int = 2,
+                   min_cos: float = 0.7) -> np.ndarray:
+    """Per-pixel object coverage ``(h, w) float32`` in [0, 1] around a classified ``mask (h, w)``
+    of ``crop (h, w, 3)`` BGR (or ``(h, w)`` grey) uint8.
+
+    Pixels of ``mask`` eroded by 5x5 (its interior) are 1, pixels outside ``mask`` dilated by 5x5
+    are 0. In the band between, a pixel of colour ``c`` is modelled as the blend
+    ``alpha F + (1 - alpha) B`` (linear mixing, what optics, resampling and antialiasing do at an
+    outline) of the local background colour ``B`` and the local object colour ``F``:
+
+    * ``B``: Gaussian-weighted mean (std ``sigma`` px) of the outside pixels;
+    * ``F``: the object's local colour direction ``u`` is the Gaussian-weighted mean of the
+      interior pixels (of the ``mask`` pixels where no interior pixel is near) less ``B``; of the
+      ``mask`` pixels within ``reach`` px whose colour lies in that direction from ``B`` (cosine
+      at least ``min_cos``), ``F`` is the one farthest along it, i.e. the least blended (thin
+      parts such as a quadrotor's legs have no unblended interior, and a mean over blended pixels
+      would overstate the coverage of the pixels beside them). Pixels on the far side of ``B``
+      (a sharpening or compression halo) get no coverage.
+
+    ``alpha = clip((c - B) . (F - B) / |F - B|^2, 0, 1)``; where ``|F - B| < min_contrast``
+    (8-bit DN) the pixel keeps ``mask``'s value.
+    """
+    m = (np.asarray(mask) > 0).astype(np.uint8)
+    img = np.asarray(crop, dtype=np.float32)
+    if img.ndim == 2:
+        img = img[..., None]
+    h, w = m.shape
+    core = cv2.erode(m, _KERNEL5, borderType=cv2.BORDER_REPLICATE)
+    outside = 1 - cv2.dilate(m, _KERNEL5, borderType=cv2.BORDER_REPLICATE)
+    alpha = core.astype(np.float32)
+    band = (core == 0) & (outside == 0)
+    if not band.any() or not m.any() or not outside.any():
+        return np.where(band, m.astype(np.float32), alpha)
+    by, bx = np.nonzero(band)
+
+    def local_mean(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        wf = weights.astype(np.float32)
+        num = cv2.GaussianBlur(img * wf[..., None], (0, 0), sigma,
+                               borderType=cv2.BORDER_CONSTANT)
+        den = cv2.GaussianBlur(wf, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
+        if num.ndim == 2:
+            num = num[..., None]
+        d = den[by, bx]
+        mean = num[by, bx] / np.maximum(d, 1e-6)[:, None]
+        return mean, d >= 1e-3
+
+    B, b_ok = local_mean(outside)
+    if not b_ok.all():
+        B[~b_ok] = img[outside > 0].mean(axis=0)
+    Fm, f_ok = local_mean(core) if core.any() else (np.zeros_like(B), np.zeros(len(by), bool))
+    if not f_ok.all():
+        Fm2, f2_ok = local_mean(m)
+        Fm[~f_ok] = Fm2[~f_ok]
+        glob = img[m > 0].mean(axis=0)
+        Fm[~f_ok & ~f2_ok] = glob
+    u = Fm - B                                                    # (n, C) object direction
+    uu = np.sum(u * u, axis=1)
+    # the least blended mask pixel along u within reach
+    off = np.arange(-reach, reach + 1)
+    oy, ox = (a.ravel() for a in np.meshgrid(off, off, indexing="ij"))
+    ny = np.clip(by[:, None] + oy[None], 0, h - 1)
+    nx = np.clip(bx[:, None] + ox[None], 0, w - 1)
+    cand = img[ny, nx] - B[:, None, :]                            # (n, k, C)
+    along = np.einsum("nkc,nc->nk", cand, u)                      # |u| x projection
+    n2 = np.sum(cand * cand, axis=2)
+    ok = (m[ny, nx] > 0) & (along > 0) & (along * along >= min_cos ** 2 * n2 * uu[:, None])
+    score = np.where(ok, along, -np.inf)
+    best = np.argmax(score, axis=1)
+    rows = np.arange(len(by))
+    d = np.where(ok[rows, best][:, None], cand[rows, best], u)    # F - B
+    dd = np.sum(d * d, axis=1)
+    cb = img[by, bx] - B
+    a = np.clip(np.sum(cb * d, axis=1) / np.maximum(dd, 1e-6), 0.0, 1.0)
+    alpha[by, bx] = np.where(dd >= min_contrast ** 2, a, m[by, bx].astype(np.float32))
+    return alpha
+
+
+def half_coverage_outline(alpha: np.ndarray) -> np.ndarray:
+    """Sub-pixel points ``(k, 2)`` (ROI pixel coordinates: x = column, y = row, pixel centres at
+    integers) where the coverage ``alpha (h, w)`` crosses 0.5 between 4-neighbours (linear
+    interpolation), plus the crossings from the image's edge pixels to outside (coverage 0)."""
+    a = np.pad(np.asarray(alpha, dtype=np.float64), 1)
+    pts = []
+    for axis in (1, 0):
+        lo = a[:, :-1] if axis == 1 else a[:-1, :]
+        hi = a[:, 1:] if axis == 1 else a[1:, :]
+        cross = (lo >= 0.5) != (hi >= 0.5)
+        r, col = np.nonzero(cross)
+        t = (lo[r, col] - 0.5) / (lo[r, col] - hi[r, col])
+        if axis == 1:
+            pts.append(np.stack([col + t - 1.0, r - 1.0], axis=1))
+        else:
+            pts.append(np.stack([col - 1.0, r + t - 1.0], axis=1))
+    return np.concatenate(pts)
 
 
 def extract_silhouette(image: np.ndarray, box: np.ndarray, model: ColourModel,
@@ -342,6 +471,12 @@ def extract_silhouette(image: np.ndarray, box: np.ndarray, model: ColourModel,
         return Silhouette(None, fg_share, 0.0, roi, np.zeros_like(fg), empty, bg_idx)
     lut = np.concatenate([[0], sel.astype(np.uint8)])
     mask = lut[labels].astype(np.uint8)
+    if cfg.edge_refine:
+        refined = _refine_outline(crop, mask, roi, cfg)
+        if refined is not None:
+            box, mask = refined
+            area = float(np.count_nonzero(mask)) / roi.scale ** 2
+            return Silhouette(box, fg_share, area, roi, mask, idx[mask.astype(bool)], bg_idx)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     pts = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float64)
     # The mask samples the object at pixel centres, so the continuous outline lies about half a
@@ -353,3 +488,35 @@ def extract_silhouette(image: np.ndarray, box: np.ndarray, model: ColourModel,
     out = canonical_box(np.array([cx, cy, w + pad, h + pad, np.deg2rad(deg)]))
     area = float(areas[sel].sum()) / roi.scale ** 2
     return Silhouette(out, fg_share, area, roi, mask, idx[mask.astype(bool)], bg_idx)
+
+
+def _refine_outline(crop: np.ndarray, mask: np.ndarray, roi: Roi,
+                    cfg: SilhouetteConfig) -> tuple[np.ndarray, np.ndarray] | None:
+    """Half-coverage outline of the selected ``mask (h, w) uint8`` (module docstring, step 4):
+    ``(box (5,) full-image px, refined mask (h, w) uint8)``, or None when nothing is left."""
+    alpha = coverage_alpha(crop, mask, cfg.edge_sigma, cfg.edge_min_contrast)
+    # only the selected silhouette: the band around it, not other foreground blobs
+    near = cv2.dilate(mask, _KERNEL5, borderType=cv2.BORDER_CONSTANT) > 0
+    alpha = np.where(near, alpha, 0.0).astype(np.float32)
+    refined = (alpha >= 0.5).astype(np.uint8)
+    # pixels that join the mask only extend it: a blob of them alone (a dark speck of the
+    # background beside the object) is not the object
+    n, labels = cv2.connectedComponents(refined, connectivity=8)
+    if n <= 1:
+        return None
+    touch = np.bincount(labels[mask > 0], minlength=n) > 0
+    touch[0] = False
+    if not touch[1:].all():
+        drop = ~touch[labels] & (refined > 0)
+        alpha = np.where(drop, 0.0, alpha).astype(np.float32)
+        refined = (touch[labels] & (refined > 0)).astype(np.uint8)
+    if not refined.any():
+        return None
+    pts = half_coverage_outline(alpha)
+    if len(pts) < 3:
+        return None
+    full = roi.to_full(pts)
+    (cx, cy), (w, h), deg = cv2.minAreaRect(full.astype(np.float32))
+    if not (w > 0 and h > 0):
+        return None
+    return canonical_box(np.array([cx, cy, w, h, np.deg2rad(deg)])), refined
