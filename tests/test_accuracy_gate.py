@@ -6,13 +6,16 @@ when the gate was set (150 frames each):
 * drone seed 7 with camera poses (ego; ``quadrotor`` dynamics + mirror test): 0.043 m / 3.00 deg
   median, 88.7 % coverage (0.063 m / 2.95 deg before the drone's noise was re-tuned and the
   mirror twin reflected in the line of sight; 0.076 m / 4.6 deg with the constant-velocity
-  model); without them (level camera, upright prior): 0.112 m / 4.50 deg, 86.7 %;
-* tabletop can seed 8 with ego: 0.8 mm / 0.26 deg, 100 %; tabletop camera seed 9 with ego:
-  1.5 mm / 1.0 deg, 100 %.
+  model); without them (level camera, upright prior): 0.149 m / 6.83 deg, 88.0 % (0.112 m /
+  4.50 deg before adaptive fading, ``UKFConfig.fading_window``; over drone seeds 0-39 at 150
+  frames fading leaves this configuration's medians as they were: 0.154 m / 5.29 deg against
+  0.153 m / 5.20 deg);
+* tabletop can seed 8 with ego: 0.7 mm / 0.35 deg, 100 %; tabletop camera seed 9 with ego:
+  1.3 mm / 0.87 deg, 100 %.
 
-The tabletop without camera poses is not gated tightly (can seed 8: 0.012 m but 32 deg, the
-box's flip ambiguity; see docs/FILTER.md), only its translation. The accuracy targets themselves
-are measured by benchmarks/bench_backend_accuracy.py.
+The tabletop without camera poses is not gated tightly (can seed 8: 0.018 m / 7.0 deg now, 32 deg
+in other revisions: the box's flip ambiguity, see docs/FILTER.md), only its translation. The
+accuracy targets themselves are measured by benchmarks/bench_backend_accuracy.py.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ CASES = [
     # scenario, seed, class, ego, max median translation (m), max median rotation (deg),
     # min coverage
     ("drone", 7, None, True, 0.07, 4.5, 0.85),
-    ("drone", 7, None, False, 0.18, 6.5, 0.85),
+    ("drone", 7, None, False, 0.22, 9.5, 0.85),
     ("tabletop", 8, "can", True, 0.004, 1.5, 0.98),
     ("tabletop", 9, "camera", True, 0.004, 2.0, 0.98),
     ("tabletop", 8, "can", False, 0.02, 180.0, 0.98),

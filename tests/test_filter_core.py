@@ -443,3 +443,61 @@ def test_gate_status_kernel_matches_the_numpy_gate() -> None:
             np.testing.assert_allclose(res[0].residual, res[1].residual, atol=1e-7)
             np.testing.assert_allclose(res[0].edge_z, res[1].edge_z, rtol=1e-6)
     assert {GateStatus.ACCEPTED, GateStatus.REJECTED_OUTLIER, GateStatus.REJECTED_INVALID} <= seen
+
+
+def _overconfident(fading_window: int) -> tuple[PoseUKF, np.ndarray, np.ndarray]:
+    """A static camera-class filter 1.5 cm / 2 deg off the truth with a covariance 20x too
+    small, and the truth's exact box."""
+    obj = CLASSES["camera"]
+    cam = camera()
+    p, q = np.array([0.05, 0.02, 0.8]), quat_from_rotvec(np.array([0.4, 0.3, 0.1]))
+    p0 = p + np.array([0.012, -0.006, 0.006])
+    q0 = quat_multiply(quat_from_rotvec(np.array([0.02, -0.025, 0.0])), q)
+    f = PoseUKF.from_pose(
+        obj, cam, p0, q0, pos_std=7e-4, rot_std=2e-3,
+        config=UKFConfig(fading_window=fading_window), dynamics=get_dynamics("static"),
+    )  # fmt: skip
+    return f, p, boxes_of(obj, cam, p[None], q[None])[0]
+
+
+def test_adaptive_fading_rescues_an_overconfident_filter() -> None:
+    # without fading every exact box fails the gate of the over-confident filter and it stays
+    # wrong; with it the run of large d2 scales P up until the boxes pass and pull it back
+    f_off, p, z = _overconfident(0)
+    f_on, _, _ = _overconfident(5)
+    for _ in range(40):
+        for f in (f_off, f_on):
+            f.predict(1 / 30)
+            f.update(z)
+    assert f_off.n_fadings == 0
+    assert np.linalg.norm(f_off.position - p) > 0.01
+    assert f_on.n_fadings >= 1
+    assert np.linalg.norm(f_on.position - p) < 0.006  # 3.2 mm against 14.7 mm without
+
+
+def test_adaptive_fading_is_rare_on_a_consistent_filter() -> None:
+    # boxes with exactly the noise R describes, a filter started on the truth with honest
+    # covariance: the median test may fire now and then, never often
+    obj = CLASSES["camera"]
+    cam = camera()
+    rng = np.random.default_rng(3)
+    p, q = np.array([0.05, 0.02, 0.8]), quat_from_rotvec(np.array([0.4, 0.3, 0.1]))
+    f = PoseUKF.from_pose(obj, cam, p, q, pos_std=0.005, rot_std=0.02,
+                          dynamics=get_dynamics("static"))
+    z = boxes_of(obj, cam, p[None], q[None])[0]
+    std = np.asarray(obj.noise.meas_std)
+    n = 600
+    for _ in range(n):
+        f.predict(1 / 30)
+        f.update(z + rng.normal(size=5) * std)
+    assert f.n_fadings <= 0.03 * n
+
+
+def test_inflated_adds_covariance_and_keeps_the_estimate() -> None:
+    obj = CLASSES["camera"]
+    f = PoseUKF.from_pose(obj, camera(), np.array([0.0, 0.0, 0.8]), np.array([0, 0, 0, 1.0]))
+    A = np.diag(np.linspace(0.01, 0.12, 12))
+    g = f.inflated(A)
+    np.testing.assert_array_equal(g.state, f.state)
+    np.testing.assert_allclose(g.covariance, f.covariance + A)
+    assert not np.allclose(f.covariance, g.covariance)  # the original is untouched

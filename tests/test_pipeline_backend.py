@@ -158,8 +158,10 @@ def test_equivalent_representations_give_identical_poses(tabletop1: Sequence) ->
     r1 = track_boxes(seq, seq.boxes, BackendConfig())
     r2 = track_boxes(seq, boxes2, BackendConfig())
     assert np.array_equal(r1.poses.status, r2.poses.status)
-    np.testing.assert_allclose(r1.poses.position, r2.poses.position, atol=1e-7, rtol=0)
-    np.testing.assert_allclose(r1.poses.quat_xyzw, r2.poses.quat_xyzw, atol=1e-7, rtol=0)
+    # identical up to rounding: multiples of 2 pi on the angle change the last bits of the
+    # residual, and 240 nonlinear filter steps carry them to at most a few micrometres
+    np.testing.assert_allclose(r1.poses.position, r2.poses.position, atol=2e-5, rtol=0)
+    np.testing.assert_allclose(r1.poses.quat_xyzw, r2.poses.quat_xyzw, atol=2e-5, rtol=0)
     assert np.array_equal(r1.gate.outcome, r2.gate.outcome)
 
 
@@ -376,3 +378,32 @@ def test_reported_covariance_covers_the_mirrored_lean(drone_ego: Sequence) -> No
         assert float(u @ P @ u) >= p * float(d @ d) * (1 - 1e-9)
         checked += 1
     assert checked > 10
+
+
+def test_a_run_of_rejections_softens_the_filter_before_reinitialising(tmp_path: Path) -> None:
+    # an init.csv pose 1.5 cm off with a class that claims 1 mm / 0.1 deg initial certainty:
+    # every box fails the gate; after max_consecutive_rejections the runner adds the initial
+    # uncertainty back and the box passes ("softened"), instead of re-initialising from a box
+    # (which cannot tell the yaw of a tabletop object)
+    seq = _sim(tmp_path, "tt", scenario="tabletop", seed=4, frames=60, class_name="camera",
+               noise=BoxNoise.none(), init_noise_m=0.0)
+    assert seq.init is not None
+    init = dataclasses.replace(seq.init, position=seq.init.position + np.array([0.012, 0, 0.009]))
+    cls = seq.classes["camera"]
+    tight = dataclasses.replace(cls.noise, init_pos_std=1e-3, init_rot_std=2e-3)
+    classes = {"camera": dataclasses.replace(cls, noise=tight)}
+    seq = dataclasses.replace(seq, init=init, classes=classes)
+    from raptor.filter import UKFConfig
+
+    ukf = UKFConfig(fading_window=0)  # the softening alone
+    ego = seq.root / "camera_poses.txt"
+    soft = track_boxes(seq, config=BackendConfig(ukf=ukf, ego_poses=ego))
+    hard = track_boxes(seq, config=BackendConfig(ukf=ukf, ego_poses=ego,
+                                                 soften_before_reinit=False))
+    assert soft.gate.counts().get("softened", 0) >= 1
+    assert "softened" not in hard.gate.counts()
+    assert soft.summary.reinitialised == 0
+    t_soft, r_soft = _errors(seq, soft.poses, seq.frames.frame[30:])
+    _, r_hard = _errors(seq, hard.poses, seq.frames.frame[30:])
+    assert t_soft < 0.005
+    assert r_soft < 1.0 < r_hard  # 0.01 deg against a box re-initialisation's 179 deg

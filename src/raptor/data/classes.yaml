@@ -51,8 +51,8 @@ classes:
     # docs/FILTER.md); meas_std's angle is the simulator's 1.5 deg
     noise: &round_noise
       meas_std: [1.5, 1.5, 2.0, 2.0, 0.0262]
-      accel_std: 0.001
-      ang_accel_std: 0.003
+      accel_std: 0.0005
+      ang_accel_std: 0.0015
       init_pos_std: 0.03
       init_vel_std: 0.01
       init_rot_std: 0.1
@@ -125,8 +125,8 @@ classes:
     dynamics: static
     noise: &tabletop_noise
       meas_std: [1.5, 1.5, 2.0, 2.0, 0.0262]
-      accel_std: 0.001
-      ang_accel_std: 0.003
+      accel_std: 0.0005
+      ang_accel_std: 0.0015
       init_pos_std: 0.03
       init_vel_std: 0.01
       init_rot_std: 0.1

@@ -915,8 +915,8 @@ def gate_status_kernel(
 def exceeds_caps_at(P: np.ndarray, depth: float, cap_k: np.ndarray) -> bool:  # pragma: no cover
     """:func:`exceeds_caps` with the caps of :meth:`raptor.filter.PoseUKF._limit_covariance`:
     ``cap_k (5,) = [pos_rel, vel_rel, rot, rate, max_depth]``, depth clamped to
-    ``[1e-3, max_depth]``."""
-    d = min(max(depth, 1e-3), cap_k[4])
+    ``[0.1, max_depth]``."""
+    d = min(max(depth, 0.1), cap_k[4])
     for k in range(3):
         if P[k, k] > (cap_k[0] * d) ** 2 or P[3 + k, 3 + k] > (cap_k[1] * d) ** 2:
             return True

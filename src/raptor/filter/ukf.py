@@ -63,6 +63,18 @@ _NO_PARAMS = np.zeros(7)  # kernel dynamics parameters of models that take none
 #: gate codes of kernels.gate_status_kernel that pass the validity checks
 _GATE_STATUS = (GateStatus.ACCEPTED, GateStatus.REJECTED_OUTLIER, GateStatus.NEAR_EDGE)
 
+_CHI2_MEDIAN_5 = 4.35146
+#: the relative covariance caps use a depth of at least this (m): a coasting estimate whose
+#: mean drifts to the camera plane must not have its covariance collapse with the depth
+_MIN_CAP_DEPTH_M = 0.1
+
+
+def _chi2_ppf5(p: float) -> float:
+    from scipy.stats import chi2
+
+    return float(chi2.ppf(p, 5))
+
+
 @dataclass(frozen=True)
 class UKFConfig:
     """Configuration of :class:`PoseUKF`.
@@ -119,6 +131,16 @@ class UKFConfig:
             ``FilterNoise.shape_angle_gain`` (1 for the round tabletop classes, 0 for the
             quadrotor, whose 2:1 boxes carry the sideways lean in the angle); a number overrides
             it for every class (0 disables it), see docs/FILTER.md.
+        fading_window, fading_quantile, fading_max, fading_state_ratio: adaptive fading. When
+            the median squared Mahalanobis distance ``d2`` of the last ``fading_window`` gated
+            boxes (accepted or rejected) exceeds ``chi2.ppf(fading_quantile, 5)`` while the
+            filter believes it has converged (``S_ii - R_ii <= fading_state_ratio R_ii`` for
+            every component), the filter is taken to be over-confident (its linearisation
+            collapsed P faster than its error fell, e.g. a near object whose box pins the pose in
+            a slightly wrong place) and P is scaled by ``median / chi2_5 median`` (at most
+            ``fading_max``) before the box is gated again. The median test alone fires with
+            probability ~2.7 % per box on a consistent filter (5, 0.85); one outlier in the
+            window does not move the median. ``fading_window = 0`` disables it.
         backend: ``"numba"`` (compiled kernels), ``"numpy"`` (reference) or ``"auto"``.
     """
 
@@ -143,6 +165,10 @@ class UKFConfig:
     max_progressive_steps: int = 8
     robust_probability: float | None = 0.99
     shape_angle_gain: float | None = None
+    fading_window: int = 5
+    fading_quantile: float = 0.85
+    fading_max: float = 3.0
+    fading_state_ratio: float = 3.0
     backend: Backend = "auto"
 
     def __post_init__(self) -> None:
@@ -150,6 +176,10 @@ class UKFConfig:
             raise ValueError(f"alpha must be positive, got {self.alpha}")
         if 12 + self.alpha**2 * (12 + self.kappa) - 12 <= 0:
             raise ValueError("alpha and kappa give a non-positive sigma-point spread")
+        if self.fading_window < 0 or not 0.5 < self.fading_quantile < 1.0:
+            raise ValueError("fading_window must be >= 0 and fading_quantile in (0.5, 1)")
+        if not self.fading_max >= 1.0:
+            raise ValueError(f"fading_max must be >= 1, got {self.fading_max}")
         if not 0.0 < self.gate_probability < 1.0:
             raise ValueError(f"gate_probability must be in (0, 1), got {self.gate_probability}")
         rp = self.robust_probability
@@ -262,6 +292,8 @@ class PoseUKF:
         self._q_cache: tuple[float, FloatArray] | None = None
         self.n_repairs = 0
         self.n_consecutive_rejections = 0
+        self.n_fadings = 0
+        self._recent_d2: list[float] = []
         if self.dynamics.name == "static":
             self._x[3:6] = 0.0
             self._x[10:13] = 0.0
@@ -475,7 +507,19 @@ class PoseUKF:
         twin._xb, twin._Pb = np.empty(13), np.empty((12, 12))
         twin._q_ref = self._q_ref.copy()
         twin._pred = None
+        twin._recent_d2 = list(self._recent_d2)
         twin.dynamics = copy.copy(self.dynamics)
+        return twin
+
+    def inflated(self, P_add: FloatArray) -> PoseUKF:
+        """A copy of this filter with ``P_add (12, 12)`` (symmetric PSD) added to its covariance:
+        the same estimate, less sure of itself (e.g. the initial uncertainty added back when the
+        boxes keep failing the gate of an over-confident filter)."""
+        A = np.asarray(P_add, dtype=np.float64).reshape(12, 12)
+        twin = self.copy()
+        twin._P = np.ascontiguousarray(self._P + 0.5 * (A + A.T))
+        twin._pred = None
+        twin._apply_symmetry()
         return twin
 
     def reflected_tilt(self, normal_cam: FloatArray) -> PoseUKF:
@@ -565,7 +609,7 @@ class PoseUKF:
         P = self._P
         d = P.diagonal()
         cfg = self.config
-        depth = min(max(float(self._x[2]), 1e-3), cfg.max_cap_depth_m)
+        depth = min(max(float(self._x[2]), _MIN_CAP_DEPTH_M), cfg.max_cap_depth_m)
         caps = (
             (cfg.max_position_rel_std * depth) ** 2,
             (cfg.max_velocity_rel_std * depth) ** 2,
@@ -647,8 +691,8 @@ class PoseUKF:
     def _add_shape_noise(self, z_hat: FloatArray, S: FloatArray) -> None:
         """In place: ``S[4, 4] += shape_angle_gain (R_ww + R_hh) / (w - h)^2`` (capped at
         ``(pi/4)^2``): the angle of the rectangle around a near-round outline is ill-conditioned
-        (a side error of ``s`` px turns it by about ``s / |w - h|`` rad), which a diagonal R
-        does not say. Scaled like R in the progressive update."""
+        (a side error of ``s`` px turns it by about ``s / |w - h|`` rad), which a diagonal R does
+        not say. Scaled like R in the progressive update."""
         gain = self._shape_gain
         if gain <= 0.0:
             return
@@ -730,6 +774,8 @@ class PoseUKF:
         A rejected box leaves the state untouched. Returns the gate result with ``updated`` set.
         """
         g = self.gate(z)
+        if self._fade(g):
+            g = self.gate(z)
         st = g.status
         use = st is GateStatus.ACCEPTED or (
             st is GateStatus.NEAR_EDGE and self.config.update_near_edge
@@ -785,6 +831,36 @@ class PoseUKF:
         return g
 
     # ------------------------------------------------------------------ internals
+
+    def _fade(self, g: GateResult) -> bool:
+        """Adaptive fading (:class:`UKFConfig` ``fading_*``): record ``g.d2``; when the median
+        of the last ``fading_window`` exceeds the chi-square ``fading_quantile``, scale ``P`` by
+        the ratio of that median to chi-square's median (at most ``fading_max``) and clear the
+        window. Returns True when ``P`` was scaled."""
+        n = self.config.fading_window
+        if n <= 0 or not math.isfinite(g.d2) or g.status is GateStatus.REJECTED_INVALID:
+            return False
+        buf = self._recent_d2
+        buf.append(float(g.d2))
+        if len(buf) > n:
+            del buf[0]
+        if len(buf) < n:
+            return False
+        med = float(np.median(buf))
+        if med <= _chi2_ppf5(self.config.fading_quantile):
+            return False
+        # only a filter that believes it has converged (the state's part of S within
+        # fading_state_ratio x R in every component) is over-confident; large d2 while the state
+        # is still uncertain are the linearisation's business (progressive update)
+        rd = np.diag(self._R)
+        if float(np.max((np.diag(g.S) - rd) / rd)) > self.config.fading_state_ratio:
+            return False
+        factor = min(med / _CHI2_MEDIAN_5, self.config.fading_max)
+        self._P = np.ascontiguousarray(self._P * factor)
+        self._pred = None
+        buf.clear()
+        self.n_fadings += 1
+        return True
 
     def _progressive_steps(self, S: FloatArray) -> int:
         """Number of progressive update steps: 1 when the measurement noise dominates S, up to

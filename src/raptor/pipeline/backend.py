@@ -64,6 +64,7 @@ from raptor.filter import (
     available_dynamics,
     get_dynamics,
 )
+from raptor.filter.init import pose_init_covariance
 from raptor.filter.manifold import boxminus
 from raptor.geometry import matrix_from_quat, quat_normalize
 from raptor.io import BoxTable, FrameTable, PoseTable, Sequence, TumTrajectory, read_tum
@@ -78,6 +79,7 @@ STATUS_LOST = "lost"
 OUTCOME_INITIALISED = "initialised"  # the object's first box started its filter
 OUTCOME_REINITIALISED = "reinitialised"  # a box re-acquired a lost object
 OUTCOME_IGNORED = "ignored"  # a box before the object's init.csv frame
+OUTCOME_SOFTENED = "softened"  # after a run of rejections: accepted by the softened filter
 
 
 @dataclass(frozen=True)
@@ -132,6 +134,11 @@ class BackendConfig:
             covariance is the two-hypothesis mixture's (see :meth:`BoxBackend._reported`).
             0 disables the test.
         mirror_margin: the log-likelihood margin (natural log) for the switch.
+        soften_before_reinit: when ``max_consecutive_rejections`` boxes in a row fail the gate,
+            first add the class's initial uncertainty back to the filter and try the box again
+            (outcome ``softened``): a filter that became over-confident in a slightly wrong
+            pose keeps what it knows (a tabletop object's yaw, which one box does not give);
+            only when the box fails that gate too is the filter re-initialised from it.
         mirror_min_separation: a twin is started only when it is at least this far (rad) from
             the filter's lean (twice the lean along the line of sight): near zero lean the two
             coincide and comparing them says nothing, so the test waits until the lean grows.
@@ -155,6 +162,7 @@ class BackendConfig:
     mirror_window_s: float = 0.5
     mirror_margin: float = 3.0
     mirror_min_separation: float = 0.1
+    soften_before_reinit: bool = True
 
     def __post_init__(self) -> None:
         if not self.lost_after_s > 0:
@@ -545,6 +553,16 @@ class BoxBackend:
             dyn.up_axis_obj = tuple(float(c) for c in obj.up_axis)  # type: ignore[attr-defined]
         dyn.up_cam = up
 
+    def _soften(self, ukf: PoseUKF, obj: ObjectClass, box: np.ndarray) -> PoseUKF | None:
+        """After a run of rejected boxes: the filter with its initial uncertainty added back
+        (``pose_init_covariance``), updated with ``box``, when the box passes that filter's gate;
+        None when it does not (then the caller re-initialises from the box)."""
+        if not self.config.soften_before_reinit:
+            return None
+        soft = ukf.inflated(pose_init_covariance(obj))
+        res = soft.update(box)
+        return soft if res.status == GateStatus.ACCEPTED and res.updated else None
+
     def _mirror_enabled(self, tr: _Track, cam: tuple[np.ndarray, np.ndarray] | None) -> bool:
         return (
             self.config.mirror_window_s > 0.0
@@ -718,9 +736,17 @@ class BoxBackend:
                         or (n_max > 0 and tr.rejections >= n_max)
                     ):
                         tr.rejections = 0
-                        tr.ukf = self._from_box(tr.obj, np.asarray(meas.box, float))
+                        box = np.asarray(meas.box, float)
+                        soft = (
+                            self._soften(tr.ukf, tr.obj, box)
+                            if res.status != GateStatus.FILTER_DIVERGED else None
+                        )
+                        if soft is not None:  # the estimate was over-confident, not lost
+                            tr.ukf, outcome, updated = soft, OUTCOME_SOFTENED, True
+                        else:
+                            tr.ukf = self._from_box(tr.obj, box)
+                            tr.cam = cam_now
                         tr.t_filter = tr.t_accepted = timestamp
-                        tr.cam = cam_now
                         status = STATUS_TRACKING
                 if tr.ukf is not ukf_before:  # re-initialised
                     tr.twin = None
@@ -729,8 +755,13 @@ class BoxBackend:
                         tr, timestamp, dt, cam_prev, cam_now,
                         None if meas is None else np.asarray(meas.box, float), res,
                     )
-                if tr.ukf is not None and not np.all(np.isfinite(tr.ukf.position)):
-                    tr.ukf = None  # numerically broken: report lost, re-acquire from a box
+                if tr.ukf is not None and not (
+                    np.all(np.isfinite(tr.ukf.position))
+                    and float(tr.ukf.position[2]) > tr.obj.bounding_radius
+                ):
+                    # numerically broken, or predicted to within its own size of the camera
+                    # plane (or behind it), where it cannot be seen: report lost, re-acquire
+                    tr.ukf = None
                     tr.twin = None
                     status = STATUS_LOST
                 self._step_times.append(time.perf_counter() - t0)
