@@ -16,8 +16,10 @@ and prints markdown tables:
 like the authors' filter, which used the motion-capture ego pose); ``raptor-no-ego`` without them
 (apparent motion only; drone with ``level_camera``: upright prior).
 
-Tabletop runs start from init.csv (6-PACK protocol: first-frame ground truth + uniform 2 cm
-noise) for raptor and filterpy; the drone runs start from the first box.
+raptor, raptor-no-ego and filterpy start from init.csv (first-frame ground truth + uniform 2 cm
+noise: the 6-PACK protocol, and the authors' drone runs "started from the initial pose");
+``raptor-first-box`` runs with camera poses from the first box instead. The issue's targets are
+checked on ``raptor``; the variants are reported beside it.
 
 Usage::
 
@@ -50,7 +52,7 @@ from raptor.objects import ObjectClass
 from raptor.pipeline import BackendConfig, TrackingResult, track_boxes
 from raptor.sim import TABLETOP_CLASSES, SimConfig, write_simulated_sequence
 
-TRACKERS = ("raptor", "raptor-no-ego", "single-frame", "filterpy")
+TRACKERS = ("raptor", "raptor-no-ego", "raptor-first-box", "single-frame", "filterpy")
 SECTION = "## Back-end accuracy"
 #: The authors' filter and their single-frame baseline (issue 3), medians: (m, deg).
 AUTHORS = {"drone": (0.10, 3.2), "tabletop": (0.021, 12.9)}
@@ -190,7 +192,7 @@ def run_one(
     )
     seq = load_sequence(seq_dir)
     eval_cfg = EvalConfig(symmetric_classes={"quadrotor": "z"} if scenario == "drone" else {})
-    use_init = scenario == "tabletop"
+    use_init = True  # the authors' protocol: start from the initial pose (init.csv)
     results: dict[str, tuple[PoseTable, np.ndarray]] = {}
     cfg = BackendConfig(
         ukf=config.ukf, lost_after_s=config.lost_after_s, use_init=use_init,
@@ -204,6 +206,9 @@ def run_one(
     cfg_ne = replace(cfg, ego_poses=None, level_camera=scenario == "drone")
     res_ne = track_boxes(seq, config=cfg_ne)
     results["raptor-no-ego"] = (res_ne.poses, np.array([res_ne.timing.step_median_s]))
+    # with ego poses, but started from the first box instead of init.csv
+    res_fb = track_boxes(seq, config=replace(cfg, use_init=False))
+    results["raptor-first-box"] = (res_fb.poses, np.array([res_fb.timing.step_median_s]))
     sf = track_single_frame(seq)
     results["single-frame"] = (sf.poses, sf.step_time_s)
     from raptor.baselines import FilterpyConfig
@@ -256,8 +261,12 @@ def format_report(runs: dict[str, ScenarioRun], command: str, elapsed_s: float) 
         )
         + ". Errors are pooled over all frames that have an estimate; coverage is the share of "
         "ground-truth frames with an estimate. Drone rotation error is yaw-symmetric (angle "
-        "between the up axes); drone trackers start from the first box, tabletop ones from "
-        "init.csv (the single-frame baseline never uses init.csv).",
+        "between the up axes). raptor, raptor-no-ego and filterpy start from init.csv "
+        "(first-frame ground truth + uniform 2 cm noise per axis: the authors' 'started from "
+        "the initial pose'); raptor-first-box from the first box; the single-frame baseline "
+        "never uses init.csv. raptor runs with the sequence's camera poses, as the authors' "
+        "filter ran with the ego pose; the issue's targets are checked on it, the variants "
+        "are reported beside it.",
         "",
         "| scenario | tracker | t median (m) | t mean (m) | r median (deg) | r mean (deg) "
         "| coverage | step median (ms) |",
@@ -280,8 +289,8 @@ def format_report(runs: dict[str, ScenarioRun], command: str, elapsed_s: float) 
             "",
             "Tabletop per class (medians, translation m / rotation deg):",
             "",
-            "| class | raptor | raptor-no-ego | single-frame | filterpy |",
-            "|---|---|---|---|---|",
+            "| class | " + " | ".join(TRACKERS) + " |",
+            "|---" * (len(TRACKERS) + 1) + "|",
         ]
         for cname, pools in sorted(runs["tabletop"].per_class.items()):
             cells = []
@@ -344,8 +353,7 @@ def check_targets(runs: dict[str, ScenarioRun]) -> list[str]:
         return "met" if ok else "**missed**"
 
     for sc, run in runs.items():
-        for tracker in ("raptor", "raptor-no-ego"):
-            out += [f"{sc}, {tracker}: " + t for t in _targets_of(sc, run, tracker, mark)]
+        out += [f"{sc}, raptor: " + t for t in _targets_of(sc, run, "raptor", mark)]
     return out
 
 

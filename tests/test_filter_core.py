@@ -501,3 +501,33 @@ def test_inflated_adds_covariance_and_keeps_the_estimate() -> None:
     np.testing.assert_array_equal(g.state, f.state)
     np.testing.assert_allclose(g.covariance, f.covariance + A)
     assert not np.allclose(f.covariance, g.covariance)  # the original is untouched
+
+
+def test_noise_scale_updates_the_centre_only_and_restores_R() -> None:
+    obj = CLASSES["camera"]
+    cam = camera()
+    p, q = np.array([0.0, 0.0, 0.8]), quat_from_rotvec(np.array([0.3, 0.2, 0.1]))
+    z = boxes_of(obj, cam, p[None], q[None])[0]
+    # the centre moved 3 px right, the size says "30 % closer"
+    z_off = z * np.array([1.0, 1.0, 1.3, 1.3, 1.0]) + np.array([3.0, 0, 0, 0, 0])
+
+    def fresh() -> PoseUKF:
+        f = PoseUKF.from_pose(obj, cam, p, q, pos_std=0.05, rot_std=0.05)
+        f.predict(1 / 30)
+        return f
+
+    plain, centre = fresh(), fresh()
+    S_before = centre.gate(z).S.copy()
+    g_plain = plain.update(z_off, force=True)
+    g_centre = centre.update(z_off, force=True, noise_scale=np.array([1, 1, 1e4, 1e4, 1e4]))
+    assert g_plain.updated and g_centre.updated
+    dz_plain = abs(plain.state[2] - p[2])
+    dz_centre = abs(centre.state[2] - p[2])
+    assert dz_plain > 0.05  # the size pulled the depth
+    assert dz_centre < 0.1 * dz_plain  # a centre-only box barely does
+    assert centre.state[0] - p[0] > 1e-3  # ... but its centre still moves the object right
+    # the scaled update used an inflated S, and R is back to the class noise afterwards
+    assert g_centre.S[2, 2] > 100 * S_before[2, 2]
+    np.testing.assert_array_equal(centre._R, fresh()._R)
+    with pytest.raises(ValueError, match="noise_scale"):
+        fresh().update(z, noise_scale=np.array([1, 1, 0.5, 1, 1]))

@@ -384,7 +384,7 @@ def test_sinks_leave_readable_files_when_killed_half_way(drone_seq: Path, tmp_pa
     poses = read_poses(tmp_path / "poses.csv")
     assert poses.frame.tolist() == list(range(10))
     lines = (tmp_path / "boxes.csv").read_text().splitlines()
-    assert lines[0].endswith(",source,outcome") and len(lines) == 11
+    assert lines[0].endswith(",source,outcome,partial") and len(lines) == 11
     assert lines[1].split(",")[10] == "detector"
 
 

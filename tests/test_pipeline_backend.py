@@ -25,6 +25,7 @@ from raptor.pipeline import (
     make_backend,
     track_boxes,
 )
+from raptor.pipeline.backend import reported_state
 from raptor.sim import BoxNoise, SimConfig, write_simulated_sequence
 
 
@@ -333,8 +334,8 @@ def _drone_run(seq: Sequence, **kw: object) -> tuple[list[int], list[bool], obje
     flips, twins = [], []
     for _ in iter_frames(backend, seq.frames, seq.boxes):
         tr = backend._tracks.get(0)
-        flips.append(0 if tr is None else tr.flips)
-        twins.append(tr is not None and tr.twin is not None)
+        flips.append(0 if tr is None else tr.mirror.flips)
+        twins.append(tr is not None and tr.mirror.twin is not None)
     return flips, twins, backend.result()
 
 
@@ -359,18 +360,19 @@ def test_reported_covariance_covers_the_mirrored_lean(drone_ego: Sequence) -> No
         tr = backend._tracks.get(0)
         if tr is None or tr.ukf is None:
             continue
-        x, P = backend._reported(tr)
+        x, P = reported_state(tr.ukf, tr.mirror)
         est = rec.estimates[0]
         np.testing.assert_allclose(x[0:3], est.position)
         np.testing.assert_allclose(np.sqrt(np.diag(P))[6:9], est.rotation_std)
         P_filter = tr.ukf.covariance
-        if tr.twin is None:
+        twin = tr.mirror.twin
+        if twin is None:
             np.testing.assert_array_equal(P, P_filter)
             continue
-        p = 1.0 / (1.0 + math.exp(min(tr.llr, 700.0)))
-        d = boxminus(tr.twin.state, tr.ukf.state)
+        p = 1.0 / (1.0 + math.exp(min(tr.mirror.llr, 700.0)))
+        d = boxminus(twin.state, tr.ukf.state)
         np.testing.assert_allclose(
-            P, (1 - p) * P_filter + p * (tr.twin.covariance + np.outer(d, d)), atol=1e-15
+            P, (1 - p) * P_filter + p * (twin.covariance + np.outer(d, d)), atol=1e-15
         )
         # the variance along the twin's offset is at least p |d|^2: the lean that the boxes
         # have not ruled out is inside the reported uncertainty

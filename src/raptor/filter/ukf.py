@@ -767,12 +767,31 @@ class PoseUKF:
             status = GateStatus.ACCEPTED
         return GateResult(status, False, d2, thr, pred.z_hat, pred.S, r, edge, cfg.edge_z)
 
-    def update(self, z: FloatArray, *, force: bool = False) -> GateResult:
+    def update(
+        self, z: FloatArray, *, force: bool = False, noise_scale: FloatArray | None = None
+    ) -> GateResult:
         """Gate box ``z (5,)`` and update with it when accepted (or near the edge with
         ``update_near_edge``, or with ``force=True`` unless the box is invalid).
 
+        ``noise_scale (5,)`` (each >= 1) multiplies the measurement variances of this box only,
+        for a box whose parts are not all measurements: e.g. ``[1, 1, 1e4, 1e4, 1e4]`` for a
+        box whose size and angle were carried over rather than measured (only its centre
+        counts, in the gate and in the update).
+
         A rejected box leaves the state untouched. Returns the gate result with ``updated`` set.
         """
+        if noise_scale is not None:
+            scale = np.asarray(noise_scale, dtype=np.float64).reshape(5)
+            if not np.all(np.isfinite(scale) & (scale >= 1.0)):
+                raise ValueError(f"noise_scale must be finite and >= 1, got {scale}")
+            R_saved = self._R
+            self._R = np.ascontiguousarray(R_saved * np.sqrt(np.outer(scale, scale)))
+            self._pred = None
+            try:
+                return self.update(z, force=force)
+            finally:
+                self._R = R_saved
+                self._pred = None
         g = self.gate(z)
         if self._fade(g):
             g = self.gate(z)

@@ -131,7 +131,7 @@ class BackendConfig:
             ``mirror_window_s`` seconds; the filter is replaced by the twin when the twin
             explains the window's boxes better by more than ``mirror_margin``
             (log-likelihood); then a new twin is started. While a twin runs, the reported
-            covariance is the two-hypothesis mixture's (see :meth:`BoxBackend._reported`).
+            covariance is the two-hypothesis mixture's (see :func:`reported_state`).
             0 disables the test.
         mirror_margin: the log-likelihood margin (natural log) for the switch.
         soften_before_reinit: when ``max_consecutive_rejections`` boxes in a row fail the gate,
@@ -366,6 +366,30 @@ class TrackingResult:
 
 
 @dataclass
+class MirrorState:
+    """The mirrored-lean hypothesis of one object (``BackendConfig.mirror_window_s``), shared by
+    :class:`BoxBackend` and the image loop (internal, mutable).
+
+    Attributes:
+        twin: the filter with the lean mirrored in the line of sight, or None when none runs.
+        llr: log-likelihood of the object's filter minus the twin's, over the boxes since
+            ``t_twin``.
+        t_twin: timestamp the twin started.
+        flips: how often the twin won and replaced the filter.
+    """
+
+    twin: PoseUKF | None = None
+    llr: float = 0.0
+    t_twin: float = 0.0
+    flips: int = 0
+
+    def reset(self) -> None:
+        """Drop the running twin (the filter was re-initialised or lost)."""
+        self.twin = None
+        self.llr = 0.0
+
+
+@dataclass
 class _Track:
     """Mutable per-object state of the runner (internal)."""
 
@@ -376,10 +400,7 @@ class _Track:
     t_accepted: float  # timestamp of the last accepted box (or of the start)
     rejections: int = 0  # consecutive gated boxes that did not update the filter
     cam: tuple[np.ndarray, np.ndarray] | None = None  # (R_world_cam, p_world_cam) of the state
-    twin: PoseUKF | None = None  # mirrored-lean hypothesis (quadrotor-like classes)
-    llr: float = 0.0  # log-likelihood of ukf minus twin since t_twin
-    t_twin: float = 0.0
-    flips: int = 0  # times the twin won
+    mirror: MirrorState = field(default_factory=MirrorState)
 
 
 def camera_pose_at(traj: TumTrajectory, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -563,57 +584,74 @@ class BoxBackend:
         res = soft.update(box)
         return soft if res.status == GateStatus.ACCEPTED and res.updated else None
 
-    def _mirror_enabled(self, tr: _Track, cam: tuple[np.ndarray, np.ndarray] | None) -> bool:
+    def mirror_enabled(
+        self, ukf: PoseUKF | None, obj: ObjectClass, cam: tuple[np.ndarray, np.ndarray] | None
+    ) -> bool:
+        """Whether the twin-lean test runs for ``ukf`` of class ``obj`` in camera frame ``cam``:
+        ``mirror_window_s > 0``, a class with an up axis whose dynamics uses the world's up
+        (``quadrotor``), and a known up (ego poses or ``level_camera``)."""
         return (
             self.config.mirror_window_s > 0.0
-            and tr.ukf is not None
-            and tr.obj.up_axis is not None
-            and hasattr(tr.ukf.dynamics, "up_cam")
+            and ukf is not None
+            and obj.up_axis is not None
+            and hasattr(ukf.dynamics, "up_cam")
             and self._up_cam(cam) is not None
         )
 
-    def _mirror_step(
+    def mirror_step(
         self,
-        tr: _Track,
+        state: MirrorState,
+        ukf: PoseUKF,
+        obj: ObjectClass,
         timestamp: float,
         dt: float,
         cam_prev: tuple[np.ndarray, np.ndarray] | None,
         cam_now: tuple[np.ndarray, np.ndarray] | None,
         box: np.ndarray | None,
         res: GateResult | None,
-    ) -> None:
-        """Advance the twin hypothesis like the filter, compare, swap or re-spawn it."""
-        twin = tr.twin
-        assert tr.ukf is not None
+        noise_scale: np.ndarray | None = None,
+    ) -> PoseUKF:
+        """One frame of the twin-lean test, after ``ukf`` was predicted by ``dt`` to
+        ``timestamp``, moved from ``cam_prev`` to ``cam_now`` and updated with ``box`` (gate
+        result ``res``; both None without a box): the twin takes the same steps, the two
+        likelihoods are compared, and at the end of the window the twin replaces the filter
+        when it explains the boxes better by ``mirror_margin``; then a new twin starts when it
+        is distinct. The twin takes the box as the filter did: with the same ``noise_scale``
+        (:meth:`PoseUKF.update`), and forced when the filter's update was (a ``near_edge`` box
+        that updated). Returns the object's filter (``ukf`` or the twin that won)."""
+        twin = state.twin
         if twin is not None:
             if dt > 0:
-                self._set_up_direction(twin, tr.obj, cam_prev)
+                self._set_up_direction(twin, obj, cam_prev)
                 twin.predict(dt)
             if cam_prev is not None and cam_now is not None:
                 (R_old, p_old), (R_now, p_now) = cam_prev, cam_now
                 twin.transform_frame(R_now.T @ R_old, R_now.T @ (p_old - p_now))
-            self._upright_ukf(twin, tr.obj, cam_now)
+            self._upright_ukf(twin, obj, cam_now)
             if box is not None and res is not None:
-                tr.llr += _log_likelihood(res) - _log_likelihood(twin.update(box))
-        if twin is not None and timestamp - tr.t_twin >= self.config.mirror_window_s:
-            if tr.llr < -self.config.mirror_margin:
-                tr.ukf = twin
-                tr.flips += 1
-            tr.twin = twin = None
+                force = bool(res.updated and res.status == GateStatus.NEAR_EDGE)
+                res_twin = twin.update(box, force=force, noise_scale=noise_scale)
+                state.llr += _log_likelihood(res) - _log_likelihood(res_twin)
+        if twin is not None and timestamp - state.t_twin >= self.config.mirror_window_s:
+            if state.llr < -self.config.mirror_margin:
+                ukf = twin
+                state.flips += 1
+            state.twin = twin = None
         if twin is None:
             # the mirror image of the lean in the line of sight (the outline of the object
             # under orthographic projection is the same); only a distinct twin is worth running:
             # near a lean of zero along the line of sight the two hypotheses coincide, and the
             # branch is decided when the lean grows again
-            los = tr.ukf.position / max(float(np.linalg.norm(tr.ukf.position)), 1e-9)
-            up_axis = tr.obj.up_axis
+            los = ukf.position / max(float(np.linalg.norm(ukf.position)), 1e-9)
+            up_axis = obj.up_axis
             assert up_axis is not None
-            u = matrix_from_quat(tr.ukf.quaternion) @ np.asarray(up_axis, dtype=np.float64)
+            u = matrix_from_quat(ukf.quaternion) @ np.asarray(up_axis, dtype=np.float64)
             separation = 2.0 * math.asin(min(1.0, abs(float(u @ los))))
             if separation >= self.config.mirror_min_separation:
-                tr.twin = tr.ukf.reflected_tilt(los)
-                tr.llr = 0.0
-                tr.t_twin = timestamp
+                state.twin = ukf.reflected_tilt(los)
+                state.llr = 0.0
+                state.t_twin = timestamp
+        return ukf
 
     @staticmethod
     def _to_frame(
@@ -695,7 +733,8 @@ class BoxBackend:
             status = STATUS_PREDICTED
             t0 = time.perf_counter()
             if tr.ukf is not None and timestamp - tr.t_accepted > lost_after:
-                tr.ukf = tr.twin = None  # coasted too long: drop the estimate
+                tr.ukf = None  # coasted too long: drop the estimate
+                tr.mirror.reset()
             if oid in box_started:
                 status = STATUS_TRACKING  # its filter was started from this frame's box
                 outcome = OUTCOME_INITIALISED  # (logged above)
@@ -749,10 +788,10 @@ class BoxBackend:
                         tr.t_filter = tr.t_accepted = timestamp
                         status = STATUS_TRACKING
                 if tr.ukf is not ukf_before:  # re-initialised
-                    tr.twin = None
-                elif self._mirror_enabled(tr, cam_now):
-                    self._mirror_step(
-                        tr, timestamp, dt, cam_prev, cam_now,
+                    tr.mirror.reset()
+                elif self.mirror_enabled(tr.ukf, tr.obj, cam_now):
+                    tr.ukf = self.mirror_step(
+                        tr.mirror, tr.ukf, tr.obj, timestamp, dt, cam_prev, cam_now,
                         None if meas is None else np.asarray(meas.box, float), res,
                     )
                 if tr.ukf is not None and not (
@@ -762,7 +801,7 @@ class BoxBackend:
                     # numerically broken, or predicted to within its own size of the camera
                     # plane (or behind it), where it cannot be seen: report lost, re-acquire
                     tr.ukf = None
-                    tr.twin = None
+                    tr.mirror.reset()
                     status = STATUS_LOST
                 self._step_times.append(time.perf_counter() - t0)
             if outcome is not None and oid not in box_started:
@@ -782,7 +821,7 @@ class BoxBackend:
                 frame, timestamp, tr.object_id, tr.obj.name, STATUS_LOST, _nan(3), _nan(4),
                 _nan(3), _nan(3), None, outcome, d2,
             )
-        x, P = self._reported(tr)
+        x, P = reported_state(tr.ukf, tr.mirror)
         d = np.sqrt(np.diag(P))
         pos_std, rot_std = d[0:3], d[6:9]
         cov = P if self.config.record_covariance else None
@@ -791,32 +830,6 @@ class BoxBackend:
             np.asarray(pos_std, dtype=float).copy(), np.asarray(rot_std, dtype=float).copy(),
             cov, outcome, d2,
         )
-
-    @staticmethod
-    def _reported(tr: _Track) -> tuple[np.ndarray, np.ndarray]:
-        """The reported state ``x (13,)`` (the filter's) and covariance ``P (12, 12)``.
-
-        While a mirrored-lean twin runs (``mirror_window_s``), the two hypotheses form a
-        mixture: the twin has probability ``p = 1 / (1 + exp(llr))`` from the likelihood ratio of
-        the boxes since it started, and the reported covariance is the mixture's second moment
-        about the filter's mean, ``(1 - p) P + p (P_twin + d d^T)`` with ``d = x_twin [-] x``: the
-        uncertainty a box cannot resolve (a lean toward the camera or away from it) is reported
-        instead of hidden. The mean stays the filter's (a blend of the two leans would be
-        neither).
-        """
-        assert tr.ukf is not None
-        x = np.array(tr.ukf.state, dtype=float)
-        P = np.array(tr.ukf.covariance, dtype=float)
-        twin = tr.twin
-        if twin is None:
-            return x, P
-        p = 1.0 / (1.0 + math.exp(min(tr.llr, 700.0)))
-        if p < 1e-9:
-            return x, P
-        d = boxminus(twin.state, x)
-        mix: np.ndarray = (1.0 - p) * P + p * (np.array(twin.covariance, dtype=float)
-                                                 + np.outer(d, d))
-        return x, 0.5 * (mix + mix.T)
 
     # ---------------------------------------------------------------- results
     def result(self) -> TrackingResult:
@@ -875,6 +888,30 @@ class BoxBackend:
 
 
 # --------------------------------------------------------------------------------------------
+
+
+def reported_state(ukf: PoseUKF, mirror: MirrorState | None) -> tuple[np.ndarray, np.ndarray]:
+    """The reported state ``x (13,)`` (the filter's) and covariance ``P (12, 12)`` of ``ukf``.
+
+    While a mirrored-lean twin runs (``BackendConfig.mirror_window_s``), the two hypotheses form
+    a mixture: the twin has probability ``p = 1 / (1 + exp(llr))`` from the likelihood ratio of
+    the boxes since it started, and the reported covariance is the mixture's second moment
+    about the filter's mean, ``(1 - p) P + p (P_twin + d d^T)`` with ``d = x_twin [-] x``: the
+    uncertainty a box cannot resolve (a lean toward the camera or away from it) is reported
+    instead of hidden. The mean stays the filter's (a blend of the two leans would be neither).
+    """
+    x = np.array(ukf.state, dtype=float)
+    P = np.array(ukf.covariance, dtype=float)
+    twin = None if mirror is None else mirror.twin
+    if twin is None or mirror is None:
+        return x, P
+    p = 1.0 / (1.0 + math.exp(min(mirror.llr, 700.0)))
+    if p < 1e-9:
+        return x, P
+    d = boxminus(twin.state, x)
+    mix: np.ndarray = (1.0 - p) * P + p * (np.array(twin.covariance, dtype=float)
+                                             + np.outer(d, d))
+    return x, 0.5 * (mix + mix.T)
 
 
 def _log_likelihood(res: GateResult) -> float:

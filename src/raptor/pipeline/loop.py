@@ -82,7 +82,7 @@ from raptor.errors import InputError
 from raptor.filter import GateResult, GateStatus, PoseUKF, UKFConfig, edge_z_scores
 from raptor.frontend.detect import Detection, Detector, DetectorConfig
 from raptor.frontend.detect.checks import DetectionCheckConfig, check_detections
-from raptor.frontend.track import BoxTracker, TrackPrior, make_tracker
+from raptor.frontend.track import BoxTracker, TrackPrior, TrackResult, make_tracker
 from raptor.geometry import box_corners, box_residual
 from raptor.io import BoxTable, PoseTable, TumTrajectory
 from raptor.objects import ObjectClass
@@ -95,13 +95,19 @@ from raptor.pipeline.backend import (
     BackendConfig,
     BoxBackend,
     FrameRecord,
+    MirrorState,
     ObjectEstimate,
     load_ego_trajectory,
+    reported_state,
 )
 from raptor.pipeline.sources import Frame, FrameSource, SkippedFrame
 from raptor.pipeline.timing import StageStats, StageTimer
 
 __all__ = [
+    "BOX_CENTRE",
+    "BOX_SKIP",
+    "BOX_USE",
+    "OUTCOME_CENTRE",
     "OUTCOME_PARTIAL",
     "SOURCE_DETECTOR",
     "SOURCE_TRACKER",
@@ -129,8 +135,19 @@ log = logging.getLogger(__name__)
 SOURCE_DETECTOR = "detector"
 SOURCE_TRACKER = "tracker"
 
-#: Outcome of a tracker box held back as partly hidden (``LoopConfig.partial_z``).
+#: Outcome of a box held back as partly hidden (the tracker's ``TrackResult.partial`` with
+#: ``LoopConfig.partial_boxes = "skip"``, or ``LoopConfig.partial_z``).
 OUTCOME_PARTIAL = "partial"
+#: Outcome of a box without a silhouette that updated only the filter's box centre
+#: (``LoopConfig.unmeasured_boxes = "centre"``).
+OUTCOME_CENTRE = "centre_only"
+
+#: Measurement-variance factors of a ``centre`` box (``PoseUKF.update(noise_scale=...)``): the
+#: size and angle count for nothing (std x 100), the centre as usual.
+CENTRE_ONLY_NOISE_SCALE = np.array([1.0, 1.0, 1e4, 1e4, 1e4])
+
+#: Choices of ``LoopConfig.partial_boxes`` / ``LoopConfig.unmeasured_boxes``.
+BOX_USE, BOX_SKIP, BOX_CENTRE = "use", "skip", "centre"
 
 #: Track modes.
 _MODE_TRACK = "track"
@@ -186,6 +203,19 @@ class LoopConfig:
             update the filter (module docstring, step 4); None (the default) disables the test.
             On the rendered drone tuning seeds 0-9 it did not pay: 2.5 cost coverage and
             accuracy (4.0 -> 5.0 % of range), 4.0 was neutral (4.1 %).
+        partial_boxes: what a box the tracker flags as partly hidden (``TrackResult.partial``:
+            an occluder's edge cuts its silhouette) does: ``use`` (the default: an ordinary
+            box), ``skip`` (no update, outcome ``partial``; the track stays in tracking mode
+            and counts as seen) or ``centre`` (updates the box centre only). Either way the
+            flag is reported (``LoopMeasurement.partial``, boxes.csv column ``partial``).
+            On the drone tuning seeds 0-9 (ORACLE detector) holding the flagged boxes back did
+            not pay (median 3.7 % of range with ``use``, 5.7 % ``skip``, docs/PIPELINE.md).
+        unmeasured_boxes: the same for a box without a silhouette (``TrackResult.silhouette``
+            False: the tracker carried its last box over by the flow, or a detection's start
+            box could not be segmented; its size is no measurement): ``use`` (the default),
+            ``centre`` (outcome ``centre_only`` when the gate accepts it) or ``skip``
+            (outcome ``unmeasured``). Tuning seeds: ``skip`` 5.1 % with coverage 77 % against
+            3.7 % for ``use``.
     """
 
     backend: BackendConfig = field(default_factory=_default_backend)
@@ -209,6 +239,8 @@ class LoopConfig:
     drift_iou: float = 0.5
     max_consecutive_rejections: int = 5
     partial_z: float | None = None
+    partial_boxes: str = BOX_USE
+    unmeasured_boxes: str = BOX_USE
 
     def __post_init__(self) -> None:
         if not self.redetect_period_s > 0:
@@ -223,6 +255,10 @@ class LoopConfig:
             raise InputError("max_tracks_per_class must be >= 1")
         if self.partial_z is not None and not self.partial_z > 0:
             raise InputError(f"partial_z must be > 0 or None, got {self.partial_z}")
+        for name in ("partial_boxes", "unmeasured_boxes"):
+            v = getattr(self, name)
+            if v not in (BOX_USE, BOX_SKIP, BOX_CENTRE):
+                raise InputError(f"{name} must be one of use, skip, centre; got {v!r}")
 
 
 # -------------------------------------------------------------------------------- results
@@ -241,6 +277,7 @@ class LoopMeasurement:
         outcome: what the filter did with it: a :class:`GateStatus` value, ``initialised`` or
             ``reinitialised``.
         updated: the box updated (or started) the filter.
+        partial: the tracker flagged the box as partly hidden (``TrackResult.partial``).
     """
 
     object_id: int
@@ -250,6 +287,7 @@ class LoopMeasurement:
     source: str
     outcome: str
     updated: bool
+    partial: bool = False
 
 
 @dataclass(frozen=True)
@@ -471,6 +509,13 @@ class _Track:
     rejections: int = 0
     last_box: np.ndarray | None = None
     cam: tuple[np.ndarray, np.ndarray] | None = None  # (R_world_cam, p_world_cam) of the state
+    mirror: MirrorState = field(default_factory=MirrorState)  # twin-lean hypothesis
+    # this frame's prediction (dt, camera frame before it) and the filter it was applied to,
+    # and the box the filter was given (box, gate result, noise scale), for the twin-lean test
+    step_dt: float = 0.0
+    step_cam_prev: tuple[np.ndarray, np.ndarray] | None = None
+    step_ukf: PoseUKF | None = None
+    step_box: tuple[np.ndarray, GateResult, np.ndarray | None] | None = None
 
 
 TrackerFactory = Callable[[], BoxTracker]
@@ -557,16 +602,48 @@ class ImageLoop:
         return self._backend._from_box(obj, box)
 
     def _first_box(self, tracker: BoxTracker, image: np.ndarray, det: Detection) -> tuple[
-        np.ndarray, float
+        np.ndarray, float, str, bool
     ]:
-        """Start ``tracker`` on ``det`` and take its first angled box on the same image."""
+        """Start ``tracker`` on ``det`` and take its first angled box on the same image, its
+        score (the detection's), how to use it (:meth:`_handling`) and whether the tracker
+        flagged it partial."""
         tracker.init(image, np.asarray(det.box_xyxy, float))
         res = tracker.update(image, None)
         box = np.asarray(res.box, float)
+        handling = self._handling(res)
         if not (np.all(np.isfinite(box)) and box[2] > 1 and box[3] > 1):
             a = detection_aabb(det)
             box = np.array([a[0], a[1], a[2], a[3], 0.0])
-        return box, float(det.score)
+            handling = self.config.unmeasured_boxes
+        return box, float(det.score), handling, bool(getattr(res, "partial", False))
+
+    def _handling(self, res: TrackResult) -> str:
+        """How a tracker box updates the filter: ``use``, ``skip`` or ``centre``
+        (``LoopConfig.partial_boxes`` for a partial box, ``unmeasured_boxes`` for a box
+        without a silhouette)."""
+        if bool(getattr(res, "partial", False)):
+            return self.config.partial_boxes
+        if not bool(getattr(res, "silhouette", True)):
+            return self.config.unmeasured_boxes
+        return BOX_USE
+
+    def _apply_box(self, tr: _Track, box: np.ndarray, handling: str, partial: bool
+                   ) -> tuple[str, bool, GateResult | None]:
+        """Give ``box (5,)`` to ``ukf`` as ``handling`` says: ``(outcome, updated, gate)``.
+
+        ``centre`` gates and applies the box with its size and angle variances multiplied by
+        :data:`CENTRE_ONLY_NOISE_SCALE` (``PoseUKF.update(noise_scale=...)``): only its centre
+        is a measurement, so it neither pulls the depth nor shrinks its variance.
+        """
+        if handling == BOX_SKIP:
+            return (OUTCOME_PARTIAL if partial else "unmeasured"), False, None
+        assert tr.ukf is not None
+        scale = CENTRE_ONLY_NOISE_SCALE if handling == BOX_CENTRE else None
+        g = self._gated_update(tr.ukf, box, scale)
+        tr.step_box = (box, g, scale)
+        if handling == BOX_CENTRE:
+            return (OUTCOME_CENTRE if g.updated else g.status.value), bool(g.updated), g
+        return g.status.value, bool(g.updated), g
 
     def _predict(self, tr: _Track, t: float) -> None:
         """Predict ``tr``'s filter to ``t`` and re-express it in this frame's camera frame.
@@ -580,6 +657,8 @@ class ImageLoop:
         be = self._backend
         cam_prev, cam_now = tr.cam, self._cam_now
         dt = t - tr.t_filter
+        tr.step_dt, tr.step_cam_prev = max(dt, 0.0), cam_prev
+        tr.step_ukf, tr.step_box = tr.ukf, None
         if dt > 0:
             be._set_up_direction(tr.ukf, tr.obj, cam_prev)
             tr.ukf.predict(dt)
@@ -637,6 +716,7 @@ class ImageLoop:
         for tr in self._tracks.values():
             if tr.ukf is not None and not cfg.protocol and t - tr.t_confirmed > cfg.lost_after_s:
                 tr.ukf, tr.tracker, tr.mode = None, None, _MODE_TRACK
+                tr.mirror.reset()
                 events.append(TrackEvent(fi, tr.object_id, "dropped",
                                          f"no accepted box for {t - tr.t_confirmed:.2f} s"))
         # predict
@@ -674,11 +754,18 @@ class ImageLoop:
                                             SOURCE_TRACKER, OUTCOME_PARTIAL, False)
                 tr.last_box = box
                 continue
-            g = self._gated_update(tr.ukf, box)
+            handling = self._handling(res)
+            partial = bool(getattr(res, "partial", False))
+            outcome, updated, g = self._apply_box(tr, box, handling, partial)
             times["filter"] += clock() - t2
             meas[oid] = LoopMeasurement(oid, tr.obj.name, box, float(res.score), SOURCE_TRACKER,
-                                        g.status.value, bool(g.updated))
+                                        outcome, updated, partial)
             tr.last_box = box
+            if g is None:
+                # held back: a partly hidden object is still seen (the track stays confirmed)
+                if partial:
+                    tr.t_confirmed = t
+                continue
             if g.updated:
                 status[oid] = STATUS_TRACKING
                 tr.t_confirmed = t
@@ -716,8 +803,11 @@ class ImageLoop:
             times["detect"] += clock() - t1
             events.extend(self._use_detections(frame, detections, predicted, meas, status, times))
 
-        # estimates
+        # the twin-lean test (BackendConfig.mirror_window_s), on the filters predicted above
         t1 = clock()
+        for oid in predicted:
+            self._mirror(self._tracks[oid], t)
+        # estimates
         estimates = [
             self._estimate(fi, t, tr, status.get(oid, STATUS_LOST), meas.get(oid))
             for oid, tr in sorted(self._tracks.items())
@@ -848,7 +938,7 @@ class ImageLoop:
                     if tr.ukf is None and tr.obj.name == obj.name]
             t1 = clock()
             tracker = self._make_tracker()
-            box, score = self._first_box(tracker, image, det)
+            box, score, _, _ = self._first_box(tracker, image, det)
             t2 = clock()
             ukf = self._new_ukf_box(obj, box)
             times["track"] += t2 - t1
@@ -856,6 +946,7 @@ class ImageLoop:
             if lost:
                 tr = max(lost, key=lambda x: x.t_confirmed)
                 tr.ukf, tr.tracker, tr.mode, tr.rejections = ukf, tracker, _MODE_TRACK, 0
+                tr.mirror.reset()
                 tr.t_filter = tr.t_confirmed = t
                 tr.cam = self._cam_now
                 outcome, kind = OUTCOME_REINITIALISED, "reacquired"
@@ -890,14 +981,13 @@ class ImageLoop:
         assert tr.ukf is not None
         t1 = clock()
         tracker = tr.tracker if tr.tracker is not None else self._make_tracker()
-        box, score = self._first_box(tracker, frame.image, det)
+        box, score, handling, partial = self._first_box(tracker, frame.image, det)
         tr.tracker = tracker
         t2 = clock()
         times["track"] += t2 - t1
         events = [TrackEvent(fi, tr.object_id, "retracked", "detection")]
-        g = self._gated_update(tr.ukf, box)
-        outcome, updated = g.status.value, bool(g.updated)
-        if not updated and g.status is not GateStatus.NEAR_EDGE:
+        outcome, updated, g = self._apply_box(tr, box, handling, partial)
+        if g is not None and not updated and g.status is not GateStatus.NEAR_EDGE:
             tr.rejections += 1
             if restart_filter or tr.rejections >= max(1, self.config.max_consecutive_rejections):
                 tr.ukf = self._new_ukf_box(tr.obj, box)
@@ -915,10 +1005,12 @@ class ImageLoop:
         tr.mode = _MODE_TRACK
         tr.last_box = box
         meas[tr.object_id] = LoopMeasurement(tr.object_id, tr.obj.name, box, score,
-                                             SOURCE_DETECTOR, outcome, updated)
+                                             SOURCE_DETECTOR, outcome, updated, partial)
         return events
 
-    def _gated_update(self, ukf: PoseUKF, box: np.ndarray) -> GateResult:
+    def _gated_update(
+        self, ukf: PoseUKF, box: np.ndarray, noise_scale: np.ndarray | None = None
+    ) -> GateResult:
         """Gate and apply ``box`` with the truncated-box rule (see :func:`measured_box_in_view`).
 
         The filter's gate runs the paper's edge z-tests on the *predicted* box and ``S``. A
@@ -927,13 +1019,28 @@ class ImageLoop:
         threshold, the object is not truncated and the box updates the filter; otherwise (the
         box touches the border, so it may be cut) it does not.
         """
-        g = ukf.update(box)
+        g = ukf.update(box, noise_scale=noise_scale)
         if g.status is GateStatus.NEAR_EDGE and not g.updated:
             cfg = self._ukf_config
             if measured_box_in_view(box, np.asarray(ukf.obj.noise.meas_std, float), self.camera,
                                     cfg.edge_z, cfg.edge_margin_px):
-                g = ukf.update(box, force=True)
+                g = ukf.update(box, force=True, noise_scale=noise_scale)
         return g
+
+    def _mirror(self, tr: _Track, t: float) -> None:
+        """Run the back-end's twin-lean test (:meth:`BoxBackend.mirror_step`) on ``tr`` after
+        this frame's update; a filter that was re-started or dropped this frame drops its twin.
+        """
+        be = self._backend
+        if tr.ukf is None or tr.ukf is not tr.step_ukf:
+            tr.mirror.reset()
+            return
+        if not be.mirror_enabled(tr.ukf, tr.obj, tr.cam):
+            tr.mirror.reset()
+            return
+        box, res, scale = tr.step_box if tr.step_box is not None else (None, None, None)
+        tr.ukf = be.mirror_step(tr.mirror, tr.ukf, tr.obj, t, tr.step_dt, tr.step_cam_prev,
+                                tr.cam, box, res, scale)
 
     def _estimate(
         self, frame: int, t: float, tr: _Track, status: str, m: LoopMeasurement | None
@@ -943,11 +1050,11 @@ class ImageLoop:
         if tr.ukf is None:
             return ObjectEstimate(frame, t, tr.object_id, tr.obj.name, STATUS_LOST, nan3, nan4,
                                   nan3, nan3, None, outcome, math.nan)
-        std = tr.ukf.std
+        x, P = reported_state(tr.ukf, tr.mirror)  # the twin-lean mixture's covariance
+        d = np.sqrt(np.diag(P))
         return ObjectEstimate(
-            frame, t, tr.object_id, tr.obj.name, status, tr.ukf.position, tr.ukf.quaternion,
-            np.asarray(std.position, float).copy(), np.asarray(std.rotation, float).copy(),
-            None, outcome, math.nan,
+            frame, t, tr.object_id, tr.obj.name, status, x[0:3].copy(), x[6:10].copy(),
+            d[0:3].copy(), d[6:9].copy(), None, outcome, math.nan,
         )
 
     # ------------------------------------------------------------------ whole runs
@@ -1084,16 +1191,18 @@ class PoseCsvSink:
         self._writer.close()
 
 
-#: Columns of the loop's boxes.csv: the contract's, plus the measurement's source and outcome.
+#: Columns of the loop's boxes.csv: the contract's, plus the measurement's source, outcome and
+#: the tracker's partial-occlusion flag (0 / 1).
 LOOP_BOX_COLUMNS: tuple[str, ...] = (
     "frame", "timestamp", "object_id", "class", "cx", "cy", "w", "h", "angle", "score",
-    "source", "outcome",
+    "source", "outcome", "partial",
 )
 
 
 class BoxCsvSink:
     """OUT/boxes.csv: every measurement the loop gave a filter, with its ``source`` (detector |
-    tracker) and ``outcome`` columns after the contract's; written and flushed per frame."""
+    tracker), ``outcome`` and ``partial`` (0 / 1) columns after the contract's; written and
+    flushed per frame."""
 
     stage = "io"
 
@@ -1115,7 +1224,7 @@ class BoxCsvSink:
         for m in result.measurements:
             cells = [str(result.frame), self._ft(result.timestamp), str(m.object_id),
                      m.class_name, *(ff(float(v)) for v in m.box), ff(m.score), m.source,
-                     m.outcome]
+                     m.outcome, str(int(m.partial))]
             self._fh.write(",".join(cells) + "\n")
             self.rows += 1
         self._fh.flush()

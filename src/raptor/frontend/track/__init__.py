@@ -78,11 +78,21 @@ class TrackResult:
         box: ``(5,)`` angled box [cx, cy, w, h, angle] seen in the image (canonical form).
         score: confidence in [0, 1]; low when the object is lost (occluded, out of view, drift).
         mask: optional ``(H, W) bool`` silhouette in full-image coordinates, or None.
+        partial: the tracker sees evidence that the object is partly hidden (an occluder's
+            edge cuts its silhouette, :mod:`raptor.frontend.track.occlusion`): the box covers
+            the visible part only, so its size understates the object's. Trackers without
+            such a test leave it False.
+        silhouette: the box is the outline of the object as segmented in this image; False
+            when the tracker could not segment it and reports a box carried over from the last
+            frame (moved by the flow or the motion prior) or the start box, whose size is not a
+            measurement. Trackers without a segmentation leave it True.
     """
 
     box: np.ndarray
     score: float
     mask: np.ndarray | None = None
+    partial: bool = False
+    silhouette: bool = True
 
 
 @runtime_checkable

@@ -44,6 +44,7 @@ from raptor.frontend.track import (
     as_angled_box,
     register_tracker,
 )
+from raptor.frontend.track.occlusion import OcclusionConfig, OcclusionEvidence, occluding_edge
 from raptor.frontend.track.silhouette import (
     ColourModel,
     Roi,
@@ -104,6 +105,8 @@ class FlowTrackerConfig:
         max_scale_step: the flow's scale change per frame is clipped to ``1 +- this``.
         max_turn_step: the flow's rotation per frame is clipped to ``+- this`` (rad).
         silhouette: the silhouette step's options.
+        occlusion: the partial-occlusion test on accepted silhouettes
+            (:func:`~raptor.frontend.track.occlusion.occluding_edge`; ``TrackResult.partial``).
     """
 
     max_features: int = 40
@@ -132,6 +135,7 @@ class FlowTrackerConfig:
     max_scale_step: float = 0.15
     max_turn_step: float = 0.15
     silhouette: SilhouetteConfig = field(default_factory=SilhouetteConfig)
+    occlusion: OcclusionConfig = field(default_factory=OcclusionConfig)
 
     @classmethod
     def from_mapping(cls, config: Mapping[str, Any]) -> FlowTrackerConfig:
@@ -147,6 +151,12 @@ class FlowTrackerConfig:
                 kw["silhouette"] = SilhouetteConfig(**sil)
             except (TypeError, ValueError) as exc:
                 raise InputError(f"bad silhouette options: {exc}") from exc
+        occ = kw.get("occlusion")
+        if isinstance(occ, Mapping):
+            try:
+                kw["occlusion"] = OcclusionConfig(**occ)
+            except (TypeError, ValueError) as exc:
+                raise InputError(f"bad occlusion options: {exc}") from exc
         try:
             return cls(**kw)
         except (TypeError, ValueError) as exc:
@@ -321,6 +331,9 @@ class FlowTracker:
         self._vel = np.zeros(2)
         self._distinct = True
         self._rejected = 0
+        self._full_area = 1.0
+        #: the partial-occlusion evidence of the last update (None: no accepted silhouette)
+        self.last_occlusion: OcclusionEvidence | None = None
 
     def init(self, image: np.ndarray, box: np.ndarray) -> None:
         """Start from ``box`` (axis-aligned (4,) xyxy or angled (5,))."""
@@ -337,6 +350,8 @@ class FlowTracker:
             self._ref_fg_area = 0.5 * float(b[2] * b[3])
             self._sil = None
         self._ref_area = float(b[2] * b[3])
+        self._full_area = (float(sil.box[2] * sil.box[3]) if sil is not None
+                           and sil.box is not None else self._ref_area)
         self._distinct = (ring_foreground_share(image, b, self._model)
                           <= self.config.max_init_ring_share)
         self._box = b
@@ -358,6 +373,7 @@ class FlowTracker:
         model = self._model
         searching = self._lost >= cfg.lost_after
         flow_q = 0.0
+        flow_area = 1.0  # area change of the flow's similarity
         if not searching:
             sil_prev = self._sil
             shift = self._vel if cfg.motion_prior else np.zeros(2)
@@ -366,6 +382,8 @@ class FlowTracker:
                            None if sil_prev is None else sil_prev.roi, cfg, shift)
             if fs.M is not None:
                 prop = apply_similarity(fs.M, self._box, cfg.max_scale_step, cfg.max_turn_step)
+                flow_area = float(prop[2] * prop[3]) / max(float(self._box[2] * self._box[3]),
+                                                           1e-6)
                 flow_q = min(1.0, fs.n_inliers / max(fs.n_points, 1) / 0.7)
             elif prior is not None:
                 prop = prior.z_hat.copy()
@@ -463,7 +481,26 @@ class FlowTracker:
             self._lost += 1
             if sil is not None and sil.box is not None and accepted:
                 self._sil = sil
-        return TrackResult(canonical_box(box), score, None)
+        partial = False
+        self.last_occlusion = None
+        if (accepted and sil is not None and sil.box is not None and cfg.occlusion.enabled
+                and score > 0.0):
+            ev = occluding_edge(crop_roi(image, sil.roi), sil.mask, sil.roi.scale,
+                                cfg.occlusion)
+            area = float(box[2] * box[3])
+            short = area < cfg.occlusion.max_area_share * self._full_area
+            self.last_occlusion = ev
+            partial = ev.partial and short
+            if not ev.partial:
+                # the full-size reference follows the flow's scale change and the box; frozen
+                # while an edge touches the outline (it may be being cut, and the flow's
+                # features at the cut move with the occluder, not the object)
+                r = cfg.occlusion.reference_rate
+                self._full_area = (1.0 - r) * self._full_area * flow_area + r * area
+        else:
+            self._full_area *= flow_area
+        return TrackResult(canonical_box(box), score, None, partial,
+                           bool(accepted and sil is not None and sil.box is not None))
 
     def _consistent(self, sil: Silhouette | None, prop: np.ndarray) -> bool:
         """Whether silhouette ``sil`` passes the tracking acceptance test around ``prop (5,)``."""
