@@ -16,6 +16,7 @@ from raptor.filter import PoseUKF
 from raptor.frontend.detect import Detection
 from raptor.geometry import matrix_from_quat, quat_from_rotvec
 from raptor.io import read_gt_boxes, read_poses
+from raptor.pipeline.backend import BackendConfig, reported_state
 from raptor.pipeline.loop import (
     BoxCsvSink,
     ImageLoop,
@@ -88,7 +89,6 @@ def test_ego_motion_is_the_filters_transform_frame() -> None:
     """The loop's per-frame prediction re-expresses the state with PoseUKF.transform_frame
     (T_cam_now_cam_prev from the camera poses), exactly as the back-end does."""
     from raptor.objects import builtin_classes
-    from raptor.pipeline.backend import BackendConfig
 
     cam = _cam320()
     obj = builtin_classes()["mug"]
@@ -492,3 +492,37 @@ def test_cli_detector_auto_probes_the_default_model(drone_seq: Path, tmp_path: P
         assert "default model (auto" in text and "FALLING BACK" not in text
     else:
         assert "FALLING BACK TO THE ORACLE DETECTOR" in text and "ORACLE fallback" in text
+
+
+def test_loop_runs_the_twin_lean_test_and_reports_the_mixture(drone_seq: Path) -> None:
+    # with ego poses the quadrotor's up is known: the loop runs the back-end's twin hypothesis
+    # (MirrorState) and reports the mixture's standard deviations; with the test off it never
+    # starts a twin and reports the filter's own
+    src = SequenceSource(drone_seq)
+    seq = src.sequence
+
+    def run(window: float) -> tuple[list[bool], int]:
+        backend = BackendConfig(mirror_window_s=window)
+        cfg = LoopConfig(backend=backend, ego_poses=drone_seq / "camera_poses.txt")
+        loop = ImageLoop(seq.camera, seq.classes, cfg, oracle_detector(drone_seq))
+        twins, checked = [], 0
+        for frame in src:
+            r = loop.step(frame)
+            tr = loop._tracks.get(0)
+            running = tr is not None and tr.ukf is not None and tr.mirror.twin is not None
+            twins.append(running)
+            if tr is not None and tr.ukf is not None:
+                x, P = reported_state(tr.ukf, tr.mirror)
+                est = r.record.estimates[0]
+                np.testing.assert_allclose(np.sqrt(np.diag(P))[6:9], est.rotation_std)
+                np.testing.assert_allclose(x[0:3], est.position)
+                if running:
+                    checked += int(not np.allclose(P, tr.ukf.covariance))
+                else:
+                    np.testing.assert_array_equal(P, tr.ukf.covariance)
+        return twins, checked
+
+    twins_on, checked = run(0.5)
+    twins_off, _ = run(0.0)
+    assert any(twins_on) and checked > 0
+    assert not any(twins_off)

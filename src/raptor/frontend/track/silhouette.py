@@ -88,6 +88,10 @@ class SilhouetteConfig:
             colours of the coverage estimate.
         edge_min_contrast: local object and background colours closer than this (8-bit DN,
             Euclidean over the channels) leave the classified mask unchanged there.
+        core_threshold: hysteresis (step 2 of the module docstring): a foreground pixel whose
+            probability is below this is kept only within ``core_reach_px`` (through foreground
+            pixels) of one at or above it. ``<= threshold`` turns the hysteresis off.
+        core_reach_px: that reach in full-image px (at least one ROI px).
     """
 
     bins_log2: int = 4
@@ -104,6 +108,8 @@ class SilhouetteConfig:
     edge_refine: bool = True
     edge_sigma: float = 2.0
     edge_min_contrast: float = 12.0
+    core_threshold: float = 0.8
+    core_reach_px: float = 2.0
 
     def __post_init__(self) -> None:
         if not 2 <= self.bins_log2 <= 6:
@@ -114,6 +120,8 @@ class SilhouetteConfig:
             raise ValueError("edge_sigma must be > 0")
         if self.edge_min_contrast < 0:
             raise ValueError("edge_min_contrast must be >= 0")
+        if self.core_reach_px < 0:
+            raise ValueError("core_reach_px must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -447,6 +455,9 @@ def extract_silhouette(image: np.ndarray, box: np.ndarray, model: ColourModel,
     search = _box_mask(_grow(b, margin, cfg.search_pad_px * roi.scale), size)
     fg = ((prob > cfg.threshold) & search.astype(bool)).astype(np.uint8)
     fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, _KERNEL3)
+    if cfg.core_threshold > cfg.threshold:
+        fg = _core_reach(fg, prob, cfg.core_threshold,
+                         max(1, round(cfg.core_reach_px * roi.scale)))
     n_inner = max(int(inner.sum()), 1)
     fg_share = float(np.count_nonzero(fg & inner)) / n_inner
     n, labels, stats, cents = cv2.connectedComponentsWithStats(fg, connectivity=8)
@@ -488,6 +499,16 @@ def extract_silhouette(image: np.ndarray, box: np.ndarray, model: ColourModel,
     out = canonical_box(np.array([cx, cy, w + pad, h + pad, np.deg2rad(deg)]))
     area = float(areas[sel].sum()) / roi.scale ** 2
     return Silhouette(out, fg_share, area, roi, mask, idx[mask.astype(bool)], bg_idx)
+
+
+def _core_reach(fg: np.ndarray, prob: np.ndarray, core_threshold: float,
+                reach: int) -> np.ndarray:
+    """The pixels of ``fg (h, w) uint8`` within ``reach`` steps (8-connected, through ``fg``)
+    of a pixel of ``fg`` whose probability ``prob (h, w)`` is at least ``core_threshold``."""
+    out = (fg.astype(bool) & (prob >= core_threshold)).astype(np.uint8)
+    for _ in range(reach):
+        out = cv2.dilate(out, _KERNEL3, borderType=cv2.BORDER_CONSTANT) & fg
+    return out.astype(np.uint8)
 
 
 def _refine_outline(crop: np.ndarray, mask: np.ndarray, roi: Roi,
