@@ -89,6 +89,7 @@ from raptor.objects import ObjectClass
 from raptor.pipeline.backend import (
     OUTCOME_INITIALISED,
     OUTCOME_REINITIALISED,
+    OUTCOME_SOFTENED,
     STATUS_LOST,
     STATUS_PREDICTED,
     STATUS_TRACKING,
@@ -989,7 +990,17 @@ class ImageLoop:
         outcome, updated, g = self._apply_box(tr, box, handling, partial)
         if g is not None and not updated and g.status is not GateStatus.NEAR_EDGE:
             tr.rejections += 1
-            if restart_filter or tr.rejections >= max(1, self.config.max_consecutive_rejections):
+            n_max = max(1, self.config.max_consecutive_rejections)
+            soft = (self._backend._soften(tr.ukf, tr.obj, box)
+                    if not restart_filter and tr.rejections >= n_max
+                    and g.status is not GateStatus.FILTER_DIVERGED else None)
+            if soft is not None:
+                # the estimate was over-confident, not lost (BackendConfig.soften_before_reinit)
+                tr.ukf, tr.rejections = soft, 0
+                outcome, updated = OUTCOME_SOFTENED, True
+                events.append(TrackEvent(fi, tr.object_id, "softened",
+                                         "gate kept rejecting boxes the detector confirms"))
+            elif restart_filter or tr.rejections >= n_max:
                 tr.ukf = self._new_ukf_box(tr.obj, box)
                 tr.t_filter = t
                 tr.cam = self._cam_now
