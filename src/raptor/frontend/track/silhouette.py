@@ -13,7 +13,15 @@ Method (all on a small region of interest, downscaled so its longer side is at m
    :meth:`ColourModel.from_image` from the first box and updated after confident frames
    (background fast, foreground slowly).
 2. Back-projection inside the search region (the expected box dilated by ``search_margin``),
-   threshold at ``threshold``, a 3x3 closing, connected components.
+   threshold at ``threshold``, a 3x3 closing, then hysteresis: a foreground pixel below
+   ``core_threshold`` is kept only if it lies within ``core_reach_px`` (8-connected steps through
+   foreground pixels) of one at or above it; then connected components. Colours the object
+   shares with the background (a thin dark part's blend with the wall, the same as a darker
+   patch of the wall) have intermediate probabilities; without the hysteresis such a patch
+   touching a thin part of the object joins the silhouette, the next expected box (and search
+   region) includes it, and the box runs away into it by the search margin each frame. The
+   object's blended outline lies within the blur width (1-2 px) of its confident colours, so it
+   is kept.
 3. The silhouette is the union of the components whose centroid lies inside the expected box and
    whose area is at least ``min_component`` of it (a quadrotor's propellers and body are separate
    blobs).
@@ -90,7 +98,8 @@ class SilhouetteConfig:
             Euclidean over the channels) leave the classified mask unchanged there.
         core_threshold: hysteresis (step 2 of the module docstring): a foreground pixel whose
             probability is below this is kept only within ``core_reach_px`` (through foreground
-            pixels) of one at or above it. ``<= threshold`` turns the hysteresis off.
+            pixels) of one at or above it. ``<= threshold`` turns the hysteresis off (the
+            behaviour before it).
         core_reach_px: that reach in full-image px (at least one ROI px).
     """
 
@@ -108,7 +117,7 @@ class SilhouetteConfig:
     edge_refine: bool = True
     edge_sigma: float = 2.0
     edge_min_contrast: float = 12.0
-    core_threshold: float = 0.8
+    core_threshold: float = 0.9
     core_reach_px: float = 2.0
 
     def __post_init__(self) -> None:
