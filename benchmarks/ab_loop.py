@@ -6,8 +6,9 @@ medians per variant (the tuning tool behind the loop figures in docs/PIPELINE.md
         --variant skip=partial_boxes=skip
 
 A variant is ``NAME=`` (the defaults) or ``NAME=FIELD=VALUE[,FIELD=VALUE...]`` where FIELD is a
-:class:`raptor.pipeline.loop.LoopConfig` field or ``backend.<BackendConfig field>`` and VALUE a
-Python literal (a bare word is a string). Tune on seeds 0.. only: 1000.. are the held-out
+:class:`raptor.pipeline.loop.LoopConfig` field, ``backend.<BackendConfig field>`` or
+``tracker.<tracker option>`` (an entry of ``LoopConfig.tracker_config``) and VALUE a Python
+literal (a bare word is a string). Tune on seeds 0.. only: 1000.. are the held-out
 seeds of ``bench_loop.py``. Sequences are rendered once into ``--cache``.
 """
 
@@ -46,6 +47,9 @@ def parse_variant(spec: str) -> tuple[str, dict[str, Any], dict[str, Any]]:
             raise SystemExit(f"variant {spec!r}: {item!r} is not FIELD=VALUE")
         if field.startswith("backend."):
             backend_kw[field.removeprefix("backend.")] = _value(value)
+        elif field.startswith("tracker."):
+            loop_kw.setdefault("tracker_config", {})[field.removeprefix("tracker.")] = _value(
+                value)
         else:
             loop_kw[field] = _value(value)
     return name, loop_kw, backend_kw

@@ -103,3 +103,45 @@ def test_real_scale_change_is_still_followed() -> None:
     assert np.all(np.abs(res[:, 2:4]) < 4.0), res
     assert np.all(np.abs(res[-1, 2:4]) < 2.0), res
     assert np.all(np.abs(res[:, :2]) < 1.5), res
+
+
+def test_limit_side_growth_moves_back_only_the_side_that_jumped() -> None:
+    from raptor.frontend.track.flow import limit_side_growth
+
+    ref = np.array([100.0, 60.0, 40.0, 20.0, 0.3])
+    u = np.array([np.cos(0.3), np.sin(0.3)])
+    jumped = ref + np.array([*(5.0 * u), 10.0, 0.0, 0.0])  # the +w side 10 px out
+    out = limit_side_growth(jumped, ref, 2.0)
+    np.testing.assert_allclose(out, ref + np.array([*(1.0 * u), 2.0, 0.0, 0.0]), atol=1e-12)
+    # the same box in another representation gives the same geometric box
+    alt = np.array([jumped[0], jumped[1], jumped[3], jumped[2], jumped[4] + np.pi / 2])
+    np.testing.assert_allclose(box_residual(limit_side_growth(alt, ref, 2.0), out), 0.0,
+                               atol=1e-9)
+    # growth within the limit on every side (real scale change) and shrinking are untouched
+    for box in (ref * np.array([1, 1, 1.08, 1.08, 1]), ref * np.array([1, 1, 0.7, 0.9, 1])):
+        np.testing.assert_allclose(limit_side_growth(box, ref, 2.0), box, atol=1e-12)
+
+
+def test_a_side_does_not_jump_into_a_same_coloured_neighbour() -> None:
+    # a dark body with a red stripe on a light wall; from frame 2 on a pillar of the body's own
+    # colour stands right against its +x side (a dark drone in front of a dark box)
+    def scene(k: int) -> tuple[np.ndarray, np.ndarray]:
+        rng = np.random.default_rng(k)
+        img = np.full((120, 160, 3), 185, np.int16)
+        cv2.rectangle(img, (60, 50), (99, 65), (40, 40, 40), -1)
+        cv2.rectangle(img, (66, 55), (93, 59), (40, 40, 200), -1)
+        if k >= 2:
+            cv2.rectangle(img, (100, 51), (111, 64), (40, 40, 40), -1)
+        img += rng.integers(-3, 4, size=img.shape).astype(np.int16)
+        return np.clip(img, 0, 255).astype(np.uint8), np.array([79.5, 57.5, 40.0, 16.0, 0.0])
+
+    frames = [scene(k) for k in range(4)]
+
+    def first_jump(cfg: FlowTrackerConfig) -> float:
+        res = _run(FlowTracker(cfg), frames)
+        return float(res[1, 2])  # the width error on the first frame with the pillar
+
+    off = first_jump(FlowTrackerConfig(max_side_growth=0.0, max_side_growth_px=0.0))
+    on = first_jump(FlowTrackerConfig())
+    assert off > 4.0, off  # the silhouette took in the pillar up to the search margin
+    assert on <= 1.5 + 0.04 * 40 + 0.6, on  # one side may grow by the limit at most

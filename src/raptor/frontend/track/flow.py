@@ -57,7 +57,7 @@ from raptor.frontend.track.silhouette import (
 )
 from raptor.geometry import box_corners, box_residual, canonical_box
 
-__all__ = ["FlowTracker", "FlowTrackerConfig", "flow_step"]
+__all__ = ["FlowTracker", "FlowTrackerConfig", "flow_step", "limit_side_growth"]
 
 
 @dataclass(frozen=True)
@@ -104,6 +104,15 @@ class FlowTrackerConfig:
         velocity_gain: smoothing gain of that velocity (1 = last displacement only).
         max_scale_step: the flow's scale change per frame is clipped to ``1 +- this``.
         max_turn_step: the flow's rotation per frame is clipped to ``+- this`` (rad).
+        max_side_growth, max_side_growth_px: per-side growth limit (0 disables it). Each side
+            of an accepted silhouette box may lie at most ``max_side_growth_px + max_side_growth
+            x`` the larger side of the flow-propagated box outside that box's side; a side
+            beyond it is put back at the limit (the other sides are kept). The flow's
+            similarity carries real motion and scale change; a side that jumps out alone is the
+            silhouette taking in background of the object's colours (a dark pillar beside a dark
+            body), which a min-area rectangle follows to its outermost pixel. It bounds the jump
+            per frame; a neighbour of the object's colours that stays is still taken in over a
+            few frames (the limit is relative to the previous box).
         silhouette: the silhouette step's options.
         occlusion: the partial-occlusion test on accepted silhouettes
             (:func:`~raptor.frontend.track.occlusion.occluding_edge`; ``TrackResult.partial``).
@@ -134,6 +143,8 @@ class FlowTrackerConfig:
     velocity_gain: float = 0.6
     max_scale_step: float = 0.15
     max_turn_step: float = 0.15
+    max_side_growth: float = 0.04
+    max_side_growth_px: float = 1.5
     silhouette: SilhouetteConfig = field(default_factory=SilhouetteConfig)
     occlusion: OcclusionConfig = field(default_factory=OcclusionConfig)
 
@@ -249,6 +260,27 @@ def flow_step(prev: np.ndarray, cur: np.ndarray, box: np.ndarray, mask_roi: np.n
     if n_in < config.min_points:
         return FlowStep(None, n_pts, n_in)
     return FlowStep(M, n_pts, n_in)
+
+
+def limit_side_growth(box: np.ndarray, ref: np.ndarray, limit_px: float) -> np.ndarray:
+    """Angled ``box (5,)`` with each side that lies more than ``limit_px`` outside the
+    corresponding side of ``ref (5,)`` (measured along ``ref``'s axes) moved back to that limit;
+    the other sides and the angle are kept. Returned in the representation nearest ``ref``."""
+    r = box_residual(np.asarray(box, dtype=np.float64), np.asarray(ref, dtype=np.float64))
+    a = float(ref[4])
+    c, s = np.cos(a), np.sin(a)
+    du = r[0] * c + r[1] * s
+    dn = -r[0] * s + r[1] * c
+    # outward offsets of the sides at -w/2, +w/2, -h/2, +h/2 of ref
+    off = np.array([-du + 0.5 * r[2], du + 0.5 * r[2], -dn + 0.5 * r[3], dn + 0.5 * r[3]])
+    if not np.all(np.isfinite(off)) or float(off.max()) <= limit_px:
+        return np.asarray(ref, dtype=np.float64) + r
+    off = np.minimum(off, limit_px)
+    dw, dh = off[0] + off[1], off[2] + off[3]
+    du, dn = 0.5 * (off[1] - off[0]), 0.5 * (off[3] - off[2])
+    out = np.asarray(ref, dtype=np.float64) + np.array(
+        [du * c - dn * s, du * s + dn * c, dw, dh, r[4]])
+    return out
 
 
 def apply_similarity(M: np.ndarray, box: np.ndarray, max_scale_step: float = np.inf,
@@ -436,6 +468,10 @@ class FlowTracker:
                             and shift < cfg.max_centre_shift and ratio > 0.02)
             if accepted:
                 box = sil.box
+                if not searching and cfg.max_side_growth_px + cfg.max_side_growth > 0:
+                    box = limit_side_growth(
+                        box, prop, cfg.max_side_growth_px
+                        + cfg.max_side_growth * float(max(prop[2], prop[3])))
         box = canonical_box(box)
         if sil is not None and sil.box is not None and accepted:
             share = self._fg_share(sil, box)
