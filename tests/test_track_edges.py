@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pytest
 
 from raptor.frontend.track.silhouette import (
     ColourModel,
@@ -121,3 +122,36 @@ def test_refinement_drops_background_specks_beside_the_mask() -> None:
     assert refined[14, 27] == 0
     assert np.array_equal(refined, mask)
     assert np.allclose(box_residual(box, np.array([17.0, 14.5, 15.0, 10.0, 0.0])), 0, atol=1e-3)
+
+
+def test_compiled_coverage_matches_the_numpy_reference(monkeypatch: pytest.MonkeyPatch) -> None:
+    from raptor.frontend.track import silhouette as S
+
+    if S._alpha_kernel_compiled() is None:
+        pytest.skip("numba is not available")
+    rng = np.random.default_rng(5)
+    img = np.full((60, 70, 3), (90, 120, 80), np.float64)
+    cv2.ellipse(img, (35, 30), (18, 9), 20, 0, 360, (30, 30, 170), -1)
+    cv2.line(img, (12, 45), (58, 47), (10, 10, 10), 1)  # a thin dark part
+    img = cv2.GaussianBlur(img, (0, 0), 0.8) + rng.normal(0, 2, img.shape)
+    crop = np.clip(img, 0, 255).astype(np.uint8)
+    mask = np.zeros((60, 70), np.uint8)
+    cv2.ellipse(mask, (35, 30), (19, 10), 20, 0, 360, 1, -1)
+    cv2.line(mask, (12, 45), (58, 47), 1, 2)
+    compiled = S.coverage_alpha(crop, mask)
+    monkeypatch.setattr(S, "_alpha_kernel_compiled", lambda: None)
+    reference = S.coverage_alpha(crop, mask)
+    np.testing.assert_allclose(compiled, reference, atol=1e-4)
+    assert np.any((reference > 0.05) & (reference < 0.95))  # the band has blended pixels
+
+
+def test_area_resize_is_close_to_inter_area() -> None:
+    from raptor.frontend.track.silhouette import area_resize
+
+    rng = np.random.default_rng(1)
+    img = cv2.GaussianBlur(rng.integers(0, 256, (301, 333, 3)).astype(np.uint8), (0, 0), 3)
+    for size in ((128, 116), (200, 181), (64, 58)):
+        ref = cv2.resize(img, size, interpolation=cv2.INTER_AREA).astype(float)
+        out = area_resize(img, size)
+        assert out.shape == ref.shape
+        assert float(np.mean(np.abs(out.astype(float) - ref))) < 2.0  # of 0-255 DN

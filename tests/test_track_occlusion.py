@@ -10,6 +10,8 @@ from raptor.frontend.track import TrackResult
 from raptor.frontend.track.flow import FlowTracker, FlowTrackerConfig
 from raptor.frontend.track.occlusion import OcclusionConfig, occluding_edge
 
+ON = OcclusionConfig(enabled=True)
+
 
 def _scene(rng: np.random.Generator, pillar_x0: int | None, obj_x: tuple[int, int] = (30, 70),
            size: tuple[int, int] = (100, 100)) -> tuple[np.ndarray, np.ndarray]:
@@ -31,7 +33,7 @@ def _scene(rng: np.random.Generator, pillar_x0: int | None, obj_x: tuple[int, in
 def test_an_occluders_edge_that_cuts_the_silhouette_is_found() -> None:
     rng = np.random.default_rng(0)
     img, mask = _scene(rng, pillar_x0=55)          # the pillar hides the object's right part
-    ev = occluding_edge(img, mask)
+    ev = occluding_edge(img, mask, config=ON)
     assert ev.partial
     assert ev.edge_roi is not None
     # the cutting edge is the vertical hull edge at the pillar's left side
@@ -42,18 +44,19 @@ def test_an_occluders_edge_that_cuts_the_silhouette_is_found() -> None:
 def test_a_complete_outline_and_a_nearby_but_not_touching_pillar_give_no_evidence() -> None:
     rng = np.random.default_rng(1)
     img, mask = _scene(rng, pillar_x0=None)
-    assert not occluding_edge(img, mask).partial
+    assert not occluding_edge(img, mask, config=ON).partial
     img2, mask2 = _scene(rng, pillar_x0=78)        # 8 px to the right of the object
-    assert not occluding_edge(img2, mask2).partial
+    assert not occluding_edge(img2, mask2, config=ON).partial
     # the object's own straight sides do not go on into the background
-    assert occluding_edge(img, mask).strength < 6.0
+    assert occluding_edge(img, mask, config=ON).strength < 6.0
 
 
 def test_disabled_and_degenerate_inputs() -> None:
     rng = np.random.default_rng(2)
     img, mask = _scene(rng, pillar_x0=55)
     assert not occluding_edge(img, mask, config=OcclusionConfig(enabled=False)).partial
-    assert not occluding_edge(img, np.zeros_like(mask)).partial
+    assert not OcclusionConfig().enabled  # off by default (cost, low recall)
+    assert not occluding_edge(img, np.zeros_like(mask), config=ON).partial
     with pytest.raises(ValueError):
         OcclusionConfig(min_samples=1)
 
@@ -62,7 +65,7 @@ def test_flow_tracker_flags_an_object_sliding_behind_a_pillar() -> None:
     """The object stands still, the pillar (moving with the background) slides over it: the
     tracker's box shrinks and is flagged ``partial``; fully visible frames are not."""
     rng = np.random.default_rng(3)
-    tr = FlowTracker(FlowTrackerConfig())
+    tr = FlowTracker(FlowTrackerConfig(occlusion=OcclusionConfig(enabled=True)))
     img, _ = _scene(rng, None, size=(120, 160))
     tr.init(img, np.array([30.0, 35.0, 69.0, 64.0]))
     flags, sil = [], []

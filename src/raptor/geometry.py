@@ -269,6 +269,13 @@ def box_corners(box: ArrayLike) -> FloatArray:
     ``u' = (w/2) u``, ``v' = (h/2) v`` (a closed loop around the box).
     """
     box = _f64(box)
+    if box.shape == (5,):  # one box (the trackers' hot path): plain float arithmetic
+        cx, cy, w, h, a = (float(v) for v in box)
+        ca1, sa1 = math.cos(a), math.sin(a)
+        ux, uy = 0.5 * w * ca1, 0.5 * w * sa1
+        vx, vy = -0.5 * h * sa1, 0.5 * h * ca1
+        return np.array([[cx - ux - vx, cy - uy - vy], [cx + ux - vx, cy + uy - vy],
+                         [cx + ux + vx, cy + uy + vy], [cx - ux + vx, cy - uy + vy]])
     c = box[..., None, 0:2]
     ca = np.cos(box[..., 4])
     sa = np.sin(box[..., 4])

@@ -552,6 +552,12 @@ class ImageLoop:
         if tracker_factory is None:
             name, opts = config.tracker, dict(config.tracker_config)
             make_tracker(name, opts)  # fail early on an unknown name or bad options
+            occ = opts.get("occlusion")
+            if (name == "flow" and config.partial_boxes != BOX_USE
+                    and not (isinstance(occ, Mapping) and occ.get("enabled"))):
+                log.warning("partial_boxes=%s has no effect: the flow tracker's occlusion "
+                            "evidence is off (tracker_config={'occlusion': {'enabled': True}})",
+                            config.partial_boxes)
 
             def tracker_factory() -> BoxTracker:
                 return make_tracker(name, opts)

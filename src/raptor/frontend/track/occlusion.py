@@ -48,7 +48,10 @@ class OcclusionConfig:
     """Options of :func:`occluding_edge` (module docstring).
 
     Attributes:
-        enabled: compute the evidence at all (the tracker's ``partial`` flag stays False when off).
+        enabled: compute the evidence at all (the tracker's ``partial`` flag stays False when
+            off, the default: it costs ~1.6 ms per tracker update and found ~10 % of the partly
+            hidden drone boxes on the tuning seeds, docs/TRACKER.md; the loop's
+            ``partial_boxes`` options need it on).
         min_edge_share: a hull edge shorter than this share of the hull's larger extent is no
             candidate.
         min_edge_px: nor one shorter than this (full-image px).
@@ -68,7 +71,7 @@ class OcclusionConfig:
             toward the area of every box without edge evidence at this rate.
     """
 
-    enabled: bool = True
+    enabled: bool = False
     min_edge_share: float = 0.3
     min_edge_px: float = 4.0
     extension: float = 0.5

@@ -46,7 +46,9 @@ Method (all on a small region of interest, downscaled so its longer side is at m
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -188,7 +190,19 @@ def crop_roi(image: np.ndarray, roi: Roi) -> np.ndarray:
     crop = image[roi.y0:roi.y1, roi.x0:roi.x1]
     if roi.scale >= 1.0:
         return np.ascontiguousarray(crop)
-    return cv2.resize(crop, roi.size, interpolation=cv2.INTER_AREA)
+    return area_resize(crop, roi.size)
+
+
+def area_resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Downscale ``image`` to ``size`` (width, height): block means by the largest integer
+    factor (``INTER_AREA``'s fast path), then bilinear for the remaining factor below 2. About
+    10x faster than one ``INTER_AREA`` call at a non-integer factor; on smooth images the two
+    differ by ~0.25 DN on average."""
+    h, w = image.shape[:2]
+    k = int(min(w / max(size[0], 1), h / max(size[1], 1)))
+    if k >= 2:
+        image = cv2.resize(image, (w // k, h // k), interpolation=cv2.INTER_AREA)
+    return cv2.resize(image, size, interpolation=cv2.INTER_LINEAR)
 
 
 def colour_index(pixels: np.ndarray, bins_log2: int) -> np.ndarray:
@@ -360,17 +374,31 @@ def coverage_alpha(crop: np.ndarray, mask: np.ndarray, sigma: float = 2.0,
     ``alpha = clip((c - B) . (F - B) / |F - B|^2, 0, 1)``; where ``|F - B| < min_contrast``
     (8-bit DN) the pixel keeps ``mask``'s value.
     """
-    m = (np.asarray(mask) > 0).astype(np.uint8)
-    img = np.asarray(crop, dtype=np.float32)
+    m_full = (np.asarray(mask) > 0).astype(np.uint8)
+    core_full = cv2.erode(m_full, _KERNEL5, borderType=cv2.BORDER_REPLICATE)
+    outside_full = 1 - cv2.dilate(m_full, _KERNEL5, borderType=cv2.BORDER_REPLICATE)
+    alpha_full = core_full.astype(np.float32)
+    band_full = (core_full == 0) & (outside_full == 0)
+    if not band_full.any() or not m_full.any() or not outside_full.any():
+        return np.where(band_full, m_full.astype(np.float32), alpha_full)
+    # work on the band's bounding window grown by the Gaussian's support and the reach (the
+    # values at the band's pixels are the same as on the whole crop, up to the blur's border)
+    ys, xs = np.nonzero(band_full)
+    pad = int(np.ceil(4.0 * sigma)) + reach + 1
+    H, W = m_full.shape
+    y0, y1 = max(0, int(ys.min()) - pad), min(H, int(ys.max()) + pad + 1)
+    x0, x1 = max(0, int(xs.min()) - pad), min(W, int(xs.max()) + pad + 1)
+    m = m_full[y0:y1, x0:x1]
+    core = core_full[y0:y1, x0:x1]
+    outside = outside_full[y0:y1, x0:x1]
+    band = band_full[y0:y1, x0:x1]
+    alpha = alpha_full[y0:y1, x0:x1]  # a view: written through to alpha_full
+    img = np.asarray(crop, dtype=np.float32)[y0:y1, x0:x1]
     if img.ndim == 2:
         img = img[..., None]
+    if not outside.any():  # the band fills the window: nothing to blend against
+        return np.where(band_full, m_full.astype(np.float32), alpha_full)
     h, w = m.shape
-    core = cv2.erode(m, _KERNEL5, borderType=cv2.BORDER_REPLICATE)
-    outside = 1 - cv2.dilate(m, _KERNEL5, borderType=cv2.BORDER_REPLICATE)
-    alpha = core.astype(np.float32)
-    band = (core == 0) & (outside == 0)
-    if not band.any() or not m.any() or not outside.any():
-        return np.where(band, m.astype(np.float32), alpha)
     by, bx = np.nonzero(band)
 
     def local_mean(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -394,6 +422,15 @@ def coverage_alpha(crop: np.ndarray, mask: np.ndarray, sigma: float = 2.0,
         glob = img[m > 0].mean(axis=0)
         Fm[~f_ok & ~f2_ok] = glob
     u = Fm - B                                                    # (n, C) object direction
+    kernel = _alpha_kernel_compiled()
+    if kernel is not None:
+        a_out = np.empty(len(by), np.float32)
+        kernel(np.ascontiguousarray(img), np.ascontiguousarray(m), by.astype(np.int64),
+               bx.astype(np.int64), np.ascontiguousarray(B, dtype=np.float32),
+               np.ascontiguousarray(u, dtype=np.float32), int(reach), float(min_cos),
+               float(min_contrast), a_out)
+        alpha[by, bx] = a_out
+        return alpha_full
     uu = np.sum(u * u, axis=1)
     # the least blended mask pixel along u within reach
     off = np.arange(-reach, reach + 1)
@@ -412,7 +449,74 @@ def coverage_alpha(crop: np.ndarray, mask: np.ndarray, sigma: float = 2.0,
     cb = img[by, bx] - B
     a = np.clip(np.sum(cb * d, axis=1) / np.maximum(dd, 1e-6), 0.0, 1.0)
     alpha[by, bx] = np.where(dd >= min_contrast ** 2, a, m[by, bx].astype(np.float32))
-    return alpha
+    return alpha_full
+
+
+def _alpha_kernel(img: np.ndarray, m: np.ndarray, by: np.ndarray, bx: np.ndarray,
+                  B: np.ndarray, U: np.ndarray, reach: int, min_cos: float,
+                  min_contrast: float, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The per-pixel part of :func:`coverage_alpha` (the numpy code after it is the reference):
+    for band pixel ``i`` at ``(by[i], bx[i])`` with local background ``B[i]`` and object
+    direction ``U[i]``, the least blended mask pixel along ``U[i]`` within ``reach`` gives
+    ``F - B`` and ``out[i]`` the coverage. Written for numba's nopython mode."""
+    h, w, C = img.shape
+    mc2 = min_cos * min_cos
+    for i in range(by.shape[0]):
+        y, x = by[i], bx[i]
+        uu = 0.0
+        for c in range(C):
+            uu += U[i, c] * U[i, c]
+        best = -np.inf
+        by_best, bx_best = -1, -1
+        for dy in range(-reach, reach + 1):
+            yy = min(max(y + dy, 0), h - 1)
+            for dx in range(-reach, reach + 1):
+                xx = min(max(x + dx, 0), w - 1)
+                if m[yy, xx] == 0:
+                    continue
+                along = 0.0
+                n2 = 0.0
+                for c in range(C):
+                    d = img[yy, xx, c] - B[i, c]
+                    along += d * U[i, c]
+                    n2 += d * d
+                if along <= 0.0 or along * along < mc2 * n2 * uu:
+                    continue
+                if along > best:
+                    best = along
+                    by_best, bx_best = yy, xx
+        dd = 0.0
+        cbd = 0.0
+        for c in range(C):
+            if by_best >= 0:
+                d = img[by_best, bx_best, c] - B[i, c]
+            else:
+                d = U[i, c]
+            dd += d * d
+            cbd += (img[y, x, c] - B[i, c]) * d
+        if dd >= min_contrast * min_contrast:
+            out[i] = min(max(cbd / max(dd, 1e-6), 0.0), 1.0)
+        else:
+            out[i] = 1.0 if m[y, x] > 0 else 0.0
+
+
+_ALPHA_KERNEL: Any = None
+_ALPHA_KERNEL_TRIED = False
+
+
+def _alpha_kernel_compiled() -> Any:
+    """The compiled :func:`_alpha_kernel`; None without numba or with ``RAPTOR_NO_NUMBA``."""
+    global _ALPHA_KERNEL, _ALPHA_KERNEL_TRIED
+    if not _ALPHA_KERNEL_TRIED:
+        _ALPHA_KERNEL_TRIED = True
+        if os.environ.get("RAPTOR_NO_NUMBA", "") not in ("", "0"):
+            return None
+        try:
+            import numba
+        except ImportError:  # pragma: no cover - depends on the environment
+            return None
+        _ALPHA_KERNEL = numba.njit(cache=True, nogil=True)(_alpha_kernel)
+    return _ALPHA_KERNEL
 
 
 def half_coverage_outline(alpha: np.ndarray) -> np.ndarray:
