@@ -208,7 +208,9 @@ class LoopConfig:
             an occluder's edge cuts its silhouette) does: ``use`` (the default: an ordinary
             box), ``skip`` (no update, outcome ``partial``; the track stays in tracking mode
             and counts as seen) or ``centre`` (updates the box centre only). Either way the
-            flag is reported (``LoopMeasurement.partial``, boxes.csv column ``partial``).
+            flag is reported (``LoopMeasurement.partial``, boxes.csv column ``partial``). The
+            flow tracker sets the flag only with its occlusion evidence on (``tracker_config=
+            {"occlusion": {"enabled": True}}``, off by default).
             On the drone tuning seeds 0-9 (ORACLE detector) holding the flagged boxes back did
             not pay (median 3.7 % of range with ``use``, 5.7 % ``skip``, docs/PIPELINE.md).
         unmeasured_boxes: the same for a box without a silhouette (``TrackResult.silhouette``
