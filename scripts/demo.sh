@@ -15,7 +15,7 @@ export PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
 export MPLBACKEND=Agg
 out=runs/demo
 rm -rf "$out"
-# seed 8: two re-entries into the view and 48 partly hidden frames; its error is near the
+# seed 8: two re-entries into the view and ~50 partly hidden frames; its error is near the
 # median of the held-out benchmark seeds (docs/BENCHMARKS.md, "Whole loop")
 .venv/bin/raptor simulate --scenario drone --render --seed 8 --frames 300 --out "$out/seq"
 # detection mode (no init.csv); the simulator's camera trajectory is the robot's odometry
