@@ -57,11 +57,7 @@ def parse_variant(spec: str) -> tuple[str, dict[str, Any], dict[str, Any]]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scenario", default="drone", choices=("drone", "tabletop"))
-    ap.add_argument("--detector", default="oracle", choices=("oracle", "default"))
-    ap.add_argument("--seeds", default="0:10", help="first:last+1 (default 0:10)")
-    ap.add_argument("--frames", type=int, default=300)
-    ap.add_argument("--cache", type=Path, default=Path("runs/bench_loop_tune"))
+    bench_loop.add_tuning_args(ap)
     ap.add_argument("--variant", action="append", default=[], help="NAME=FIELD=VALUE,...")
     a = ap.parse_args()
     variants = [parse_variant(v) for v in (a.variant or ["base="])]

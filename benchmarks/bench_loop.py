@@ -179,6 +179,16 @@ def _speed(root: Path, kind: str, scenario: str = "drone") -> str:
     return "\n".join(lines)
 
 
+def add_tuning_args(ap: argparse.ArgumentParser) -> None:
+    """The options the tuning tools (ab_loop.py, loop_boxes.py) share: scenario, detector,
+    seeds ``first:last+1``, frames and the render cache."""
+    ap.add_argument("--scenario", default="drone", choices=("drone", "tabletop"))
+    ap.add_argument("--detector", default="oracle", choices=("oracle", "default"))
+    ap.add_argument("--seeds", default="0:10", help="first:last+1 (default 0:10)")
+    ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument("--cache", type=Path, default=Path("runs/bench_loop_tune"))
+
+
 def _table(rows: list[tuple[str, int, dict[str, Any]]]) -> str:
     warnings.filterwarnings("ignore", "All-NaN slice", RuntimeWarning)  # no track at all
     out = ["| scenario | seed | detector | t_med m | t_med / range | r_med deg | coverage of "

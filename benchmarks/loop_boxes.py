@@ -81,11 +81,7 @@ def run_seed(root: Path, scenario: str, detector: str, seed: int) -> dict[str, t
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scenario", default="drone", choices=("drone", "tabletop"))
-    ap.add_argument("--detector", default="oracle", choices=("oracle", "default"))
-    ap.add_argument("--seeds", default="0:10", help="first:last+1 (default 0:10)")
-    ap.add_argument("--frames", type=int, default=300)
-    ap.add_argument("--cache", type=Path, default=Path("runs/bench_loop_tune"))
+    bench_loop.add_tuning_args(ap)
     a = ap.parse_args()
     lo, hi = (int(x) for x in a.seeds.split(":"))
     per_seed = []

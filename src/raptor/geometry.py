@@ -22,12 +22,13 @@ Conventions
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from raptor._jit import compiled
 
 __all__ = [
     "box_add",
@@ -574,23 +575,9 @@ def _rect_kernel(pts: FloatArray, out: FloatArray) -> None:  # pragma: no cover 
         out[b, 4] = a
 
 
-_KERNEL: Callable[[FloatArray, FloatArray], None] | None = None
-_KERNEL_TRIED = False
-
-
 def _numba_kernel() -> Callable[[FloatArray, FloatArray], None] | None:
     """The compiled rectangle kernel; None without numba or when ``RAPTOR_NO_NUMBA`` is set."""
-    global _KERNEL, _KERNEL_TRIED
-    if not _KERNEL_TRIED:
-        _KERNEL_TRIED = True
-        if os.environ.get("RAPTOR_NO_NUMBA", "") not in ("", "0"):
-            return None
-        try:
-            import numba
-        except ImportError:  # pragma: no cover - depends on the environment
-            return None
-        _KERNEL = numba.njit(cache=True, nogil=True)(_rect_kernel)
-    return _KERNEL
+    return compiled(_rect_kernel)
 
 
 def _min_area_rect_numpy(pts: FloatArray) -> FloatArray:
@@ -664,7 +651,7 @@ def min_area_rect(points_px: ArrayLike, *, backend: RectBackend = "auto") -> Flo
     shape = pts.shape
     if len(shape) < 2 or shape[-1] != 2 or shape[-2] < 1:
         raise ValueError(f"min_area_rect expects points of shape (..., n>=1, 2), got {shape}")
-    kernel = _KERNEL if _KERNEL_TRIED else _numba_kernel()
+    kernel = _numba_kernel()
     if backend == "numpy":
         kernel = None
     elif backend == "numba" and kernel is None:

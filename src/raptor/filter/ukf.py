@@ -15,13 +15,13 @@ symmetric objects, observability). Summary:
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
+from raptor._jit import numba_disabled
 from raptor.camera import Camera
 from raptor.geometry import (
     box_residual,
@@ -44,7 +44,7 @@ FloatArray = np.ndarray
 Backend = Literal["auto", "numba", "numpy"]
 
 try:  # the compiled kernels are optional at import time (numpy reference otherwise)
-    if os.environ.get("RAPTOR_NO_NUMBA"):
+    if numba_disabled():
         raise ImportError("RAPTOR_NO_NUMBA is set")
     from . import kernels as _k
 

@@ -156,18 +156,15 @@ class FlowTrackerConfig:
         if unknown:
             raise InputError(f"unknown flow tracker options: {', '.join(sorted(unknown))}")
         kw = dict(config)
-        sil = kw.get("silhouette")
-        if isinstance(sil, Mapping):
-            try:
-                kw["silhouette"] = SilhouetteConfig(**sil)
-            except (TypeError, ValueError) as exc:
-                raise InputError(f"bad silhouette options: {exc}") from exc
-        occ = kw.get("occlusion")
-        if isinstance(occ, Mapping):
-            try:
-                kw["occlusion"] = OcclusionConfig(**occ)
-            except (TypeError, ValueError) as exc:
-                raise InputError(f"bad occlusion options: {exc}") from exc
+        nested: tuple[tuple[str, type[Any]], ...] = (
+            ("silhouette", SilhouetteConfig), ("occlusion", OcclusionConfig))
+        for key, kind in nested:
+            sub = kw.get(key)
+            if isinstance(sub, Mapping):
+                try:
+                    kw[key] = kind(**sub)
+                except (TypeError, ValueError) as exc:
+                    raise InputError(f"bad {key} options: {exc}") from exc
         try:
             return cls(**kw)
         except (TypeError, ValueError) as exc:

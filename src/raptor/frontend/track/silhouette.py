@@ -46,13 +46,13 @@ Method (all on a small region of interest, downscaled so its longer side is at m
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from typing import Any
 
 import cv2
 import numpy as np
 
+from raptor._jit import compiled
 from raptor.geometry import box_corners, canonical_box
 
 __all__ = [
@@ -500,23 +500,9 @@ def _alpha_kernel(img: np.ndarray, m: np.ndarray, by: np.ndarray, bx: np.ndarray
             out[i] = 1.0 if m[y, x] > 0 else 0.0
 
 
-_ALPHA_KERNEL: Any = None
-_ALPHA_KERNEL_TRIED = False
-
-
 def _alpha_kernel_compiled() -> Any:
     """The compiled :func:`_alpha_kernel`; None without numba or with ``RAPTOR_NO_NUMBA``."""
-    global _ALPHA_KERNEL, _ALPHA_KERNEL_TRIED
-    if not _ALPHA_KERNEL_TRIED:
-        _ALPHA_KERNEL_TRIED = True
-        if os.environ.get("RAPTOR_NO_NUMBA", "") not in ("", "0"):
-            return None
-        try:
-            import numba
-        except ImportError:  # pragma: no cover - depends on the environment
-            return None
-        _ALPHA_KERNEL = numba.njit(cache=True, nogil=True)(_alpha_kernel)
-    return _ALPHA_KERNEL
+    return compiled(_alpha_kernel)
 
 
 def half_coverage_outline(alpha: np.ndarray) -> np.ndarray:
