@@ -624,15 +624,15 @@ class ImageLoop:
             a = detection_aabb(det)
             box = np.array([a[0], a[1], a[2], a[3], 0.0])
             handling = self.config.unmeasured_boxes
-        return box, float(det.score), handling, bool(getattr(res, "partial", False))
+        return box, float(det.score), handling, bool(res.partial)
 
     def _handling(self, res: TrackResult) -> str:
         """How a tracker box updates the filter: ``use``, ``skip`` or ``centre``
         (``LoopConfig.partial_boxes`` for a partial box, ``unmeasured_boxes`` for a box
         without a silhouette)."""
-        if bool(getattr(res, "partial", False)):
+        if res.partial:
             return self.config.partial_boxes
-        if not bool(getattr(res, "silhouette", True)):
+        if not res.silhouette:
             return self.config.unmeasured_boxes
         return BOX_USE
 
@@ -764,7 +764,7 @@ class ImageLoop:
                 tr.last_box = box
                 continue
             handling = self._handling(res)
-            partial = bool(getattr(res, "partial", False))
+            partial = bool(res.partial)
             outcome, updated, g = self._apply_box(tr, box, handling, partial)
             times["filter"] += clock() - t2
             meas[oid] = LoopMeasurement(oid, tr.obj.name, box, float(res.score), SOURCE_TRACKER,
@@ -1051,10 +1051,8 @@ class ImageLoop:
         this frame's update; a filter that was re-started or dropped this frame drops its twin.
         """
         be = self._backend
-        if tr.ukf is None or tr.ukf is not tr.step_ukf:
-            tr.mirror.reset()
-            return
-        if not be.mirror_enabled(tr.ukf, tr.obj, tr.cam):
+        if (tr.ukf is None or tr.ukf is not tr.step_ukf
+                or not be.mirror_enabled(tr.ukf, tr.obj, tr.cam)):
             tr.mirror.reset()
             return
         box, res, scale = tr.step_box if tr.step_box is not None else (None, None, None)
