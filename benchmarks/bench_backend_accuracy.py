@@ -24,10 +24,11 @@ checked on ``raptor``; the variants are reported beside it.
 Usage::
 
     .venv/bin/python benchmarks/bench_backend_accuracy.py [--seeds 10] [--first-seed 1000]
-        [--quick] [--doc docs/BENCHMARKS.md]
+        [--quick] [--doc docs/BENCHMARKS.md] [--title "Back-end accuracy"]
 
 ``--quick`` runs 3 seeds of 120 frames (a smoke test, not the reported figures); ``--doc``
-replaces (or appends) the "Back-end accuracy" section of that markdown file with the output.
+replaces (or appends) the section headed ``--title`` (default "Back-end accuracy") of that
+markdown file with the output.
 """
 
 from __future__ import annotations
@@ -246,9 +247,11 @@ def _f(x: float, digits: int = 3) -> str:
     return "-" if not np.isfinite(x) else f"{x:.{digits}f}"
 
 
-def format_report(runs: dict[str, ScenarioRun], command: str, elapsed_s: float) -> str:
+def format_report(
+    runs: dict[str, ScenarioRun], command: str, elapsed_s: float, heading: str = SECTION
+) -> str:
     lines = [
-        SECTION,
+        heading,
         "",
         f"Command: `{command}`  ",
         f"Machine: {platform.machine()} VM ({_cpu_count()} cores), Python "
@@ -263,10 +266,11 @@ def format_report(runs: dict[str, ScenarioRun], command: str, elapsed_s: float) 
         "ground-truth frames with an estimate. Drone rotation error is yaw-symmetric (angle "
         "between the up axes). raptor, raptor-no-ego and filterpy start from init.csv "
         "(first-frame ground truth + uniform 2 cm noise per axis: the authors' 'started from "
-        "the initial pose'); raptor-first-box from the first box; the single-frame baseline "
-        "never uses init.csv. raptor runs with the sequence's camera poses, as the authors' "
-        "filter ran with the ego pose; the issue's targets are checked on it, the variants "
-        "are reported beside it.",
+        "the initial pose'; init.csv's std columns state that noise, 0.0115 m per axis and an "
+        "exact rotation, and raptor starts with it); raptor-first-box from the first box; the "
+        "single-frame baseline never uses init.csv. raptor runs with the sequence's camera "
+        "poses, as the authors' filter ran with the ego pose; the issue's targets are checked "
+        "on it, the variants are reported beside it.",
         "",
         "| scenario | tracker | t median (m) | t mean (m) | r median (deg) | r mean (deg) "
         "| coverage | step median (ms) |",
@@ -414,14 +418,14 @@ def _cpu_count() -> int:
     return os.cpu_count() or 1
 
 
-def update_doc(path: Path, section: str) -> None:
-    """Replace this benchmark's section in ``path`` (or append it)."""
+def update_doc(path: Path, section: str, heading: str = SECTION) -> None:
+    """Replace the section headed ``heading`` in ``path`` (or append it)."""
     text = path.read_text(encoding="utf-8") if path.exists() else "# Benchmarks\n"
-    start = text.find(SECTION + "\n")
+    start = text.find(heading + "\n")
     if start < 0:
         text = text.rstrip("\n") + "\n\n" + section
     else:
-        nxt = text.find("\n## ", start + len(SECTION))
+        nxt = text.find("\n## ", start + len(heading))
         end = len(text) if nxt < 0 else nxt + 1
         text = text[:start] + section + ("\n" if nxt >= 0 else "") + text[end:]
     path.write_text(text, encoding="utf-8")
@@ -435,6 +439,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="3 seeds of 120 frames")
     parser.add_argument("--scenarios", default="drone,tabletop")
     parser.add_argument("--doc", type=Path, default=None, help="update this markdown file")
+    parser.add_argument("--title", default=SECTION[3:],
+                        help=f"heading of the section --doc replaces (default {SECTION[3:]!r})")
     args = parser.parse_args(argv)
     seeds = 3 if args.quick else args.seeds
     frames = 120 if args.quick and args.frames is None else args.frames
@@ -451,10 +457,11 @@ def main(argv: list[str] | None = None) -> int:
     command = "python benchmarks/bench_backend_accuracy.py " + " ".join(
         argv if argv is not None else sys.argv[1:]
     )
-    section = format_report(runs, command.strip(), time.perf_counter() - t0)
+    heading = "## " + args.title
+    section = format_report(runs, command.strip(), time.perf_counter() - t0, heading)
     print(section)
     if args.doc is not None:
-        update_doc(args.doc, section)
+        update_doc(args.doc, section, heading)
     return 0
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from pathlib import Path
 
@@ -12,6 +13,7 @@ from raptor.errors import InputError
 from raptor.io import (
     BOXES_COLUMNS,
     GT_BOXES_COLUMNS,
+    POSE_STD_COLUMNS,
     BoxTable,
     FrameTable,
     GtBoxTable,
@@ -221,6 +223,21 @@ def test_poses_without_std_and_gt_and_init(tmp_path: Path) -> None:
     frames = FrameTable.from_timestamps([5.0, 6.0])
     back = read_poses(tmp_path / "init.csv", frames=frames)
     np.testing.assert_array_equal(back.timestamp, [5.0])
+
+    # init.csv may state the initial pose's uncertainty in poses.csv's std columns
+    stated = dataclasses.replace(init, position_std=np.array([[0.01, 0.02, 0.03]]),
+                                 rotation_std=np.array([[0.0, 0.0, 0.05]]))
+    write_poses(tmp_path / "init_std.csv", stated, kind="init")
+    head = (tmp_path / "init_std.csv").read_text().splitlines()[0]
+    assert head == "object_id,class,frame,tx,ty,tz,qx,qy,qz,qw," + ",".join(POSE_STD_COLUMNS)
+    back = read_poses(tmp_path / "init_std.csv")
+    assert back.position_std is not None and back.rotation_std is not None
+    np.testing.assert_allclose(back.position_std, [[0.01, 0.02, 0.03]])
+    np.testing.assert_allclose(back.rotation_std, [[0.0, 0.0, 0.05]])
+    bad = (tmp_path / "init_std.csv").read_text().replace(",0.05", ",-0.05")
+    (tmp_path / "init_bad.csv").write_text(bad)
+    with pytest.raises(InputError, match=r"init_bad.csv.*line 2.*std columns must be >= 0"):
+        read_poses(tmp_path / "init_bad.csv")
 
     st = PoseTable.from_rows([(0, 0.0, 1, "mug", 1, 2, 3, 0, 0, 0, 1, "predicted")])
     write_poses(tmp_path / "p.csv", st)

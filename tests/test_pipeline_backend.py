@@ -390,7 +390,8 @@ def test_a_run_of_rejections_softens_the_filter_before_reinitialising(tmp_path: 
     seq = _sim(tmp_path, "tt", scenario="tabletop", seed=4, frames=60, class_name="camera",
                noise=BoxNoise.none(), init_noise_m=0.0)
     assert seq.init is not None
-    init = dataclasses.replace(seq.init, position=seq.init.position + np.array([0.012, 0, 0.009]))
+    init = dataclasses.replace(seq.init, position=seq.init.position + np.array([0.012, 0, 0.009]),
+                               position_std=None, rotation_std=None)  # the class's std-devs
     cls = seq.classes["camera"]
     tight = dataclasses.replace(cls.noise, init_pos_std=1e-3, init_rot_std=2e-3)
     classes = {"camera": dataclasses.replace(cls, noise=tight)}
@@ -409,3 +410,40 @@ def test_a_run_of_rejections_softens_the_filter_before_reinitialising(tmp_path: 
     _, r_hard = _errors(seq, hard.poses, seq.frames.frame[30:])
     assert t_soft < 0.005
     assert r_soft < 1.0 < r_hard  # 0.01 deg against a box re-initialisation's 179 deg
+
+
+def test_init_csv_stated_uncertainty_sets_the_starting_covariance(tmp_path: Path) -> None:
+    # the simulator's init.csv states its noise (uniform +-2 cm: std 1.15 cm; rotation exact):
+    # the filter starts with it (rotation floored at init_min_rot_std), not the class's 3 cm /
+    # 0.1 rad, and without the columns it falls back to the class's
+    seq = _sim(tmp_path, "tt", scenario="tabletop", seed=3, frames=30, class_name="mug")
+    assert seq.init is not None and seq.init.position_std is not None
+    np.testing.assert_allclose(seq.init.position_std, 0.02 / math.sqrt(3.0))
+    np.testing.assert_array_equal(seq.init.rotation_std, 0.0)
+    cfg = BackendConfig(record_covariance=True, ego_poses=seq.root / "camera_poses.txt")
+    backend = make_backend(seq, cfg)
+    pos_std, rot_std = backend.init_pose_std(seq.init, 0)
+    assert pos_std is not None and rot_std is not None
+    np.testing.assert_allclose(pos_std, 0.02 / math.sqrt(3.0))
+    np.testing.assert_allclose(rot_std, cfg.init_min_rot_std)
+    obj = seq.classes["mug"]
+    P = backend._from_pose(obj, seq.init.position[0], seq.init.quat_xyzw[0], pos_std,
+                           rot_std).covariance
+    np.testing.assert_allclose(np.sqrt(np.diag(P)[0:3]), 0.02 / math.sqrt(3.0))
+    np.testing.assert_allclose(np.sqrt(np.diag(P)[6:9]), 0.01)
+
+    stated = track_boxes(seq, config=cfg)
+    plain = track_boxes(
+        dataclasses.replace(
+            seq, init=dataclasses.replace(seq.init, position_std=None, rotation_std=None)
+        ),
+        config=cfg,
+    )
+    # the first estimate (init pose + first box) is more certain with the stated uncertainty
+    s_rot = stated.poses.rotation_std[0]
+    p_rot = plain.poses.rotation_std[0]
+    assert np.all(s_rot < 0.0101) and np.all(p_rot > 0.02)
+    # and a stated exact rotation is kept better than a 0.1 rad prior lets it
+    _, r_stated = _errors(seq, stated.poses)
+    _, r_plain = _errors(seq, plain.poses)
+    assert r_stated < r_plain

@@ -255,7 +255,8 @@ class PoseTable(_RowTable):
     ``object_id``, ``class_name``, ``position (m, 3)`` = p_cam_obj metres, ``quat_xyzw (m, 4)``
     = q_cam_obj (unit, scalar last), ``status (m,) str`` (poses.csv only, else None; one of
     :data:`POSE_STATUSES`), ``position_std (m, 3)`` / ``rotation_std (m, 3)`` (optional 1-sigma,
-    m and rad). Rows with status ``lost`` have NaN position, quaternion and std.
+    m and rad: poses.csv's estimate uncertainty, init.csv's stated uncertainty of the initial
+    pose). Rows with status ``lost`` have NaN position, quaternion and std.
     """
 
     frame: np.ndarray
@@ -824,7 +825,7 @@ def _read_poses(
     quat = _check_quats(c, quat, None if lost is None else ~lost)
     position_std = rotation_std = None
     present = [n for n in POSE_STD_COLUMNS if c.has(n)]
-    if kind == "poses" and present:
+    if kind in ("poses", "init") and present:
         if len(present) != len(POSE_STD_COLUMNS):
             missing = [n for n in POSE_STD_COLUMNS if not c.has(n)]
             raise InputError(
@@ -1011,7 +1012,8 @@ def write_poses(path: PathLike, poses: PoseTable, *, kind: PoseKind | None = Non
     """Write gt.csv (``kind="gt"``), init.csv (``"init"``) or poses.csv (``"poses"``).
 
     ``kind`` None means ``"poses"`` when the table has a status column, else ``"gt"``. poses.csv
-    gets the std columns when the table has them; ``lost`` rows get empty pose and std columns.
+    and init.csv get the std columns when the table has them (gt.csv never); ``lost`` rows get
+    empty pose and std columns.
     """
     if kind is None:
         kind = "poses" if poses.status is not None else "gt"
@@ -1030,22 +1032,23 @@ def write_poses(path: PathLike, poses: PoseTable, *, kind: PoseKind | None = Non
     pose_cols += [_fcol(poses.quat_xyzw[:, k], empty=lost) for k in range(4)]
     head = [_icol(poses.frame), _fcol(poses.timestamp, format_timestamp),
             _icol(poses.object_id), _scol(poses.class_name)]
+    std_cols: list[list[str]] = []
+    if poses.position_std is not None and poses.rotation_std is not None:
+        std = np.concatenate([poses.position_std, poses.rotation_std], axis=1)
+        _require_finite("std", std, valid)
+        std_cols = [_fcol(std[:, k], empty=lost) for k in range(6)]
+    std_header = POSE_STD_COLUMNS if std_cols else ()
     if kind == "init":
-        _write_csv(path, INIT_COLUMNS, [head[2], head[3], head[0], *pose_cols])
+        _write_csv(path, (*INIT_COLUMNS, *std_header), [head[2], head[3], head[0], *pose_cols,
+                                                        *std_cols])
         return
     _require_finite("timestamp", poses.timestamp)
     if kind == "gt":
         _write_csv(path, GT_COLUMNS, [*head, *pose_cols])
         return
     assert poses.status is not None
-    cols = [*head, *pose_cols, _scol(poses.status)]
-    header: tuple[str, ...] = POSES_COLUMNS
-    if poses.position_std is not None and poses.rotation_std is not None:
-        std = np.concatenate([poses.position_std, poses.rotation_std], axis=1)
-        _require_finite("std", std, valid)
-        cols += [_fcol(std[:, k], empty=lost) for k in range(6)]
-        header = (*POSES_COLUMNS, *POSE_STD_COLUMNS)
-    _write_csv(path, header, cols)
+    cols = [*head, *pose_cols, _scol(poses.status), *std_cols]
+    _write_csv(path, (*POSES_COLUMNS, *std_header), cols)
 
 
 def write_gt_boxes(path: PathLike, gt_boxes: GtBoxTable) -> None:

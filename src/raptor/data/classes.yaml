@@ -40,8 +40,11 @@ classes:
       init_angvel_std: 0.3
     aspect_ratio: [1.0, 5.0]
 
-  # Tabletop (NOCS) classes are static in the world; the small process noise lets the relative
-  # pose follow a slowly moving camera.
+  # Tabletop (NOCS) classes are static in the world. With camera poses (ego) the filter tracks
+  # the pose in the world, and the process noise is the object's own motion: a small random walk,
+  # 0.1 mm/sqrt(s) in position and 1.5 mrad/sqrt(s) in rotation (more, so that a filter that
+  # settled on a slightly wrong tilt can recover: docs/FILTER.md). Without camera poses the
+  # back-end adds the camera's motion noise (BackendConfig.camera_*).
   bottle:
     size: [0.08, 0.22, 0.08]
     symmetry: y
@@ -51,7 +54,7 @@ classes:
     # docs/FILTER.md); meas_std's angle is the simulator's 1.5 deg
     noise: &round_noise
       meas_std: [1.5, 1.5, 2.0, 2.0, 0.0262]
-      accel_std: 0.0005
+      accel_std: 0.0001
       ang_accel_std: 0.0015
       init_pos_std: 0.03
       init_vel_std: 0.01
@@ -125,7 +128,7 @@ classes:
     dynamics: static
     noise: &tabletop_noise
       meas_std: [1.5, 1.5, 2.0, 2.0, 0.0262]
-      accel_std: 0.0005
+      accel_std: 0.0001
       ang_accel_std: 0.0015
       init_pos_std: 0.03
       init_vel_std: 0.01

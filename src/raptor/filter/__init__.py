@@ -73,8 +73,8 @@ def init_from_pose(
     p_cam_obj: np.ndarray,
     q_cam_obj: np.ndarray,
     config: UKFConfig | None = None,
-    pos_std: float | None = None,
-    rot_std: float | None = None,
+    pos_std: float | np.ndarray | None = None,
+    rot_std: float | np.ndarray | None = None,
 ) -> PoseUKF:
     """A filter started from a given pose (:meth:`PoseUKF.from_pose`)."""
     return PoseUKF.from_pose(

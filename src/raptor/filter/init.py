@@ -20,8 +20,9 @@ Initial covariances (error state ``[dp, dv, dtheta, dw]``, see docs/FILTER.md):
   (the box centre is not exactly the projection of the object's origin); rotation
   ``init_box_rot_std`` about every axis except the up axis (yaw, unobservable from one box), which
   gets ``init_yaw_std``; velocity and angular rate from the class noise.
-* from a pose: ``init_pos_std`` and ``init_rot_std`` of the class (or the given overrides), velocity
-  and angular rate as above.
+* from a pose: ``init_pos_std`` and ``init_rot_std`` of the class, or the given overrides (the
+  back-end passes init.csv's optional ``std_*`` columns: the uncertainty the source of the initial
+  pose states), velocity and angular rate as above.
 """
 
 from __future__ import annotations
@@ -131,15 +132,22 @@ def _velocity_blocks(obj: ObjectClass, P: FloatArray) -> None:
 
 
 def pose_init_covariance(
-    obj: ObjectClass, pos_std: float | None = None, rot_std: float | None = None
+    obj: ObjectClass,
+    pos_std: float | FloatArray | None = None,
+    rot_std: float | FloatArray | None = None,
 ) -> FloatArray:
     """Initial ``P (12, 12)`` for a given pose: class ``init_pos_std`` / ``init_rot_std`` (or the
-    overrides), ``init_vel_std`` and ``init_angvel_std``; diagonal."""
+    overrides: a number, or ``(3,)`` per-axis std-devs as init.csv's ``std_*`` columns give them),
+    ``init_vel_std`` and ``init_angvel_std``; diagonal."""
     P = np.zeros((12, 12))
-    ps = obj.noise.init_pos_std if pos_std is None else float(pos_std)
-    rs = obj.noise.init_rot_std if rot_std is None else float(rot_std)
-    P[0:3, 0:3] = np.eye(3) * max(ps, 1e-6) ** 2
-    P[6:9, 6:9] = np.eye(3) * max(rs, 1e-6) ** 2
+    ps = np.broadcast_to(
+        np.asarray(obj.noise.init_pos_std if pos_std is None else pos_std, dtype=np.float64), (3,)
+    )
+    rs = np.broadcast_to(
+        np.asarray(obj.noise.init_rot_std if rot_std is None else rot_std, dtype=np.float64), (3,)
+    )
+    P[0:3, 0:3] = np.diag(np.maximum(ps, 1e-6) ** 2)
+    P[6:9, 6:9] = np.diag(np.maximum(rs, 1e-6) ** 2)
     _velocity_blocks(obj, P)
     for k in (3, 4, 5, 9, 10, 11):
         P[k, k] = max(P[k, k], 1e-12)

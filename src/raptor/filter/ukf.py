@@ -333,12 +333,13 @@ class PoseUKF:
         p: FloatArray,
         q: FloatArray,
         config: UKFConfig | None = None,
-        pos_std: float | None = None,
-        rot_std: float | None = None,
+        pos_std: float | FloatArray | None = None,
+        rot_std: float | FloatArray | None = None,
         dynamics: DynamicsModel | None = None,
     ) -> PoseUKF:
         """Start from a given pose (init.csv): class ``init_pos_std`` / ``init_rot_std`` unless
-        overridden, zero velocity with the class's velocity std-devs."""
+        overridden (a number or ``(3,)`` per-axis std-devs: m, rad), zero velocity with the
+        class's velocity std-devs."""
         P = pose_init_covariance(obj, pos_std, rot_std)
         return cls(obj, camera, p, q, P, config=config, dynamics=dynamics)
 

@@ -142,6 +142,13 @@ class BackendConfig:
         mirror_min_separation: a twin is started only when it is at least this far (rad) from
             the filter's lean (twice the lean along the line of sight): near zero lean the two
             coincide and comparing them says nothing, so the test waits until the lean grows.
+        init_min_pos_std, init_min_rot_std: floors (m, rad) on the uncertainty that init.csv's
+            optional ``std_*`` columns state for an initial pose. A source may state an exact
+            pose (the 6-PACK protocol's ground-truth rotation: std 0), but the filter's box model
+            (a class's points) only approximates the object, so it never starts more certain than
+            1 mm / 0.01 rad (0.57 deg), about what one box resolves of a tabletop object at
+            arm's length. Without std columns the class's ``init_pos_std`` / ``init_rot_std``
+            apply.
     """
 
     ukf: UKFConfig = field(default_factory=UKFConfig)
@@ -163,12 +170,15 @@ class BackendConfig:
     mirror_margin: float = 3.0
     mirror_min_separation: float = 0.1
     soften_before_reinit: bool = True
+    init_min_pos_std: float = 0.001
+    init_min_rot_std: float = 0.01
 
     def __post_init__(self) -> None:
         if not self.lost_after_s > 0:
             raise InputError(f"lost_after_s must be positive, not {self.lost_after_s}")
         for name in (
-            "camera_accel_std", "camera_ang_accel_std", "camera_vel_std", "camera_angvel_std"
+            "camera_accel_std", "camera_ang_accel_std", "camera_vel_std", "camera_angvel_std",
+            "init_min_pos_std", "init_min_rot_std",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
@@ -524,10 +534,27 @@ class BoxBackend:
             dynamics=self._dynamics_model(),
         )
 
-    def _from_pose(self, obj: ObjectClass, p: np.ndarray, q: np.ndarray) -> PoseUKF:
+    def _from_pose(
+        self, obj: ObjectClass, p: np.ndarray, q: np.ndarray,
+        pos_std: np.ndarray | None = None, rot_std: np.ndarray | None = None,
+    ) -> PoseUKF:
         return PoseUKF.from_pose(
             self.filter_class(obj), self.camera, p, q, config=self.config.ukf,
-            dynamics=self._dynamics_model(),
+            pos_std=pos_std, rot_std=rot_std, dynamics=self._dynamics_model(),
+        )
+
+    def init_pose_std(
+        self, init: PoseTable, row: int
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The ``(pos_std (3,), rot_std (3,))`` that init.csv states for ``row`` (floored at
+        ``init_min_pos_std`` / ``init_min_rot_std``), or ``(None, None)`` when it has no std
+        columns (the class's initial std-devs then apply)."""
+        if init.position_std is None or init.rotation_std is None:
+            return None, None
+        cfg = self.config
+        return (
+            np.maximum(np.asarray(init.position_std[row], dtype=np.float64), cfg.init_min_pos_std),
+            np.maximum(np.asarray(init.rotation_std[row], dtype=np.float64), cfg.init_min_rot_std),
         )
 
     def _camera_pose(self, timestamp: float) -> tuple[np.ndarray, np.ndarray] | None:
@@ -684,8 +711,10 @@ class BoxBackend:
             if oid in self._tracks or int(self._init.frame[i]) > frame:
                 continue
             obj = self._class(str(self._init.class_name[i]))
+            pos_std, rot_std = self.init_pose_std(self._init, i)
             ukf = self._from_pose(
-                obj, np.asarray(self._init.position[i], float), np.asarray(self._init.quat_xyzw[i])
+                obj, np.asarray(self._init.position[i], float), np.asarray(self._init.quat_xyzw[i]),
+                pos_std, rot_std,
             )
             self._tracks[oid] = _Track(
                 oid, obj, ukf, timestamp, timestamp, cam=self._camera_pose(timestamp)

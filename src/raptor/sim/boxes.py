@@ -236,6 +236,9 @@ def init_table(
     it is fully in view, its position perturbed by uniform noise in ``[-noise_m, noise_m]`` per
     camera axis. An object that is never fully in view gets no row.
 
+    The table states that uncertainty (init.csv's ``std_*`` columns): position std-dev
+    ``noise_m / sqrt(3)`` per axis (the uniform distribution's), rotation 0 (exact).
+
     ``unoccluded`` (one ``(m,)`` bool array per object, e.g. from a renderer's visibility) also
     requires the object to be unhidden at the start frame, so that a front-end started from
     init.csv sees the whole object.
@@ -265,8 +268,8 @@ def init_table(
         position=np.asarray(pos, dtype=np.float64).reshape(-1, 3),
         quat_xyzw=np.asarray(quat, dtype=np.float64).reshape(-1, 4),
         status=None,
-        position_std=None,
-        rotation_std=None,
+        position_std=np.full((len(frames), 3), noise_m / math.sqrt(3.0)),
+        rotation_std=np.zeros((len(frames), 3)),
     )
 
 
