@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
+import random
 
 import cv2
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
@@ -425,6 +426,9 @@ point_sets = arrays(
 
 @settings(max_examples=300, deadline=None)
 @given(point_sets, st.randoms(use_true_random=False))
+# a right triangle: two rectangles of area 2 tie, and -2e-16 against 0 moves the hull's start
+@example(np.array([[2.0, 0.0], [-2.220446049250313e-16, 0.0], [0.0, -1.0]]), random.Random(0))
+@example(np.array([[2.0, 0.0], [-2.220446049250313e-16, 0.0], [0.0, -1.0]]), random.Random(5))
 def test_min_area_rect_properties(points: np.ndarray, rnd: object) -> None:
     box = g.min_area_rect(points)
     assert np.all(np.isfinite(box))
@@ -444,7 +448,8 @@ def test_min_area_rect_properties(points: np.ndarray, rnd: object) -> None:
     pbox = g.min_area_rect(points[perm])
     assert pbox[2] * pbox[3] == pytest.approx(box[2] * box[3], rel=1e-9, abs=1e-9 * scale**2)
     if g._numba_kernel() is not None:
-        # the compiled backend breaks ties (e.g. acute triangles) by hull order: exactly invariant
+        # the compiled backend breaks ties (right triangles, say) by the edge angle modulo pi/2,
+        # not by the point order: the same rectangle for every permutation
         assert _corner_set_distance(g.box_corners(pbox), g.box_corners(box)) <= 1e-7 * scale
     # equals cv2 in area; the numpy backend too
     _, cv_area = _cv_corners(points)
