@@ -447,10 +447,13 @@ def test_min_area_rect_properties(points: np.ndarray, rnd: object) -> None:
     perm = np.array(rnd.sample(range(len(points)), len(points)))  # type: ignore[attr-defined]
     pbox = g.min_area_rect(points[perm])
     assert pbox[2] * pbox[3] == pytest.approx(box[2] * box[3], rel=1e-9, abs=1e-9 * scale**2)
-    if g._numba_kernel() is not None:
-        # the compiled backend breaks ties (right triangles, say) by the edge angle modulo pi/2,
-        # not by the point order: the same rectangle for every permutation
-        assert _corner_set_distance(g.box_corners(pbox), g.box_corners(box)) <= 1e-7 * scale
+    # a permutation may pick another rectangle only where several tie for the minimum (a right
+    # triangle, a regular polygon): equal area (above), and it too contains every point
+    prel = points - pbox[:2]
+    pa = pbox[4]
+    ps = prel @ np.array([math.cos(pa), math.sin(pa)])
+    pt = prel @ np.array([-math.sin(pa), math.cos(pa)])
+    assert np.all(np.abs(ps) <= pbox[2] / 2 + tol) and np.all(np.abs(pt) <= pbox[3] / 2 + tol)
     # equals cv2 in area; the numpy backend too
     _, cv_area = _cv_corners(points)
     assert box[2] * box[3] == pytest.approx(cv_area, rel=1e-4, abs=1e-6 * scale**2)

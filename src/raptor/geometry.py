@@ -535,18 +535,8 @@ def _rect_kernel(pts: FloatArray, out: FloatArray) -> None:  # pragma: no cover 
                 t0 = min(t0, t)
                 t1 = max(t1, t)
             area = (s1 - s0) * (t1 - t0) / l2
-            take = area < best * (1.0 - 1e-9)
-            if not take and area <= best * (1.0 + 1e-9):
-                # a tie (a right triangle, say): keep the rectangle whose edge direction has
-                # the smaller angle modulo pi/2, so that the result does not depend on the
-                # point order (which decides where the hull starts)
-                ka = math.atan2(ey, ex)
-                ka -= math.floor((ka + _QUARTER_PI) / _HALF_PI) * _HALF_PI
-                kb = math.atan2(buy, bux)
-                kb -= math.floor((kb + _QUARTER_PI) / _HALF_PI) * _HALF_PI
-                take = ka < kb - 1e-9
-            if take:
-                best = min(best, area)
+            if area < best:
+                best = area
                 bux = ex
                 buy = ey
                 bl2 = l2
