@@ -557,6 +557,15 @@ class BoxBackend:
             np.maximum(np.asarray(init.rotation_std[row], dtype=np.float64), cfg.init_min_rot_std),
         )
 
+    def filter_from_init(self, obj: ObjectClass, init: PoseTable, row: int) -> PoseUKF:
+        """A filter for ``obj`` started from init.csv's ``row``: its pose, with the uncertainty
+        the row states (:meth:`init_pose_std`) or else the class's."""
+        pos_std, rot_std = self.init_pose_std(init, row)
+        return self._from_pose(
+            obj, np.asarray(init.position[row], dtype=np.float64),
+            np.asarray(init.quat_xyzw[row], dtype=np.float64), pos_std, rot_std,
+        )
+
     def _camera_pose(self, timestamp: float) -> tuple[np.ndarray, np.ndarray] | None:
         return None if self.ego is None else camera_pose_at(self.ego, timestamp)
 
@@ -711,11 +720,7 @@ class BoxBackend:
             if oid in self._tracks or int(self._init.frame[i]) > frame:
                 continue
             obj = self._class(str(self._init.class_name[i]))
-            pos_std, rot_std = self.init_pose_std(self._init, i)
-            ukf = self._from_pose(
-                obj, np.asarray(self._init.position[i], float), np.asarray(self._init.quat_xyzw[i]),
-                pos_std, rot_std,
-            )
+            ukf = self.filter_from_init(obj, self._init, i)
             self._tracks[oid] = _Track(
                 oid, obj, ukf, timestamp, timestamp, cam=self._camera_pose(timestamp)
             )

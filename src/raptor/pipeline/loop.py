@@ -692,9 +692,7 @@ class ImageLoop:
             obj = self.classes.get(str(init.class_name[i]))
             if obj is None:
                 raise InputError(f"init.csv names unknown class {init.class_name[i]!r}")
-            pos_std, rot_std = self._backend.init_pose_std(init, i)
-            ukf = self._backend._from_pose(obj, np.asarray(init.position[i], float),
-                                           np.asarray(init.quat_xyzw[i], float), pos_std, rot_std)
+            ukf = self._backend.filter_from_init(obj, init, i)
             tracker = self._make_tracker()
             tracker.init(frame.image, ukf.predict_measurement().z_hat)
             self._tracks[oid] = _Track(oid, obj, ukf, tracker, frame.timestamp, frame.timestamp,
