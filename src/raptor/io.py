@@ -1033,7 +1033,7 @@ def write_poses(path: PathLike, poses: PoseTable, *, kind: PoseKind | None = Non
     head = [_icol(poses.frame), _fcol(poses.timestamp, format_timestamp),
             _icol(poses.object_id), _scol(poses.class_name)]
     std_cols: list[list[str]] = []
-    if poses.position_std is not None and poses.rotation_std is not None:
+    if kind != "gt" and poses.position_std is not None and poses.rotation_std is not None:
         std = np.concatenate([poses.position_std, poses.rotation_std], axis=1)
         _require_finite("std", std, valid)
         std_cols = [_fcol(std[:, k], empty=lost) for k in range(6)]
