@@ -42,9 +42,9 @@ classes:
 
   # Tabletop (NOCS) classes are static in the world. With camera poses (ego) the filter tracks
   # the pose in the world, and the process noise is the object's own motion: a small random walk,
-  # 0.1 mm/sqrt(s) in position and 1.5 mrad/sqrt(s) in rotation (more, so that a filter that
-  # settled on a slightly wrong tilt can recover: docs/FILTER.md). Without camera poses the
-  # back-end adds the camera's motion noise (BackendConfig.camera_*).
+  # 0.03 mm/sqrt(s) in position and 0.3 mrad/sqrt(s) in rotation (a random walk larger than the
+  # error makes the filter under-confident: docs/FILTER.md). Without camera poses the back-end
+  # adds the camera's motion noise (BackendConfig.camera_*).
   bottle:
     size: [0.08, 0.22, 0.08]
     symmetry: y
@@ -54,8 +54,8 @@ classes:
     # docs/FILTER.md); meas_std's angle is the simulator's 1.5 deg
     noise: &round_noise
       meas_std: [1.5, 1.5, 2.0, 2.0, 0.0262]
-      accel_std: 0.0001
-      ang_accel_std: 0.0015
+      accel_std: 0.00003
+      ang_accel_std: 0.0003
       init_pos_std: 0.03
       init_vel_std: 0.01
       init_rot_std: 0.1
@@ -118,7 +118,20 @@ classes:
     symmetry: y
     up: y
     dynamics: static
-    noise: *round_noise
+    # The angle of the rectangle around a bowl says almost nothing about its pose: the outline
+    # (rim, belly and foot) is so nearly round that rectangles 20-60 deg apart enclose it within
+    # 0.01-0.9 % of the minimum area, so which one is smallest flips with tiny changes of the
+    # view. A 1.5 deg angle std would make the filter over-confident in a wrong tilt
+    # (docs/FILTER.md); 0.5 rad keeps the angle out of the fit.
+    noise:
+      meas_std: [1.5, 1.5, 2.0, 2.0, 0.5]
+      accel_std: 0.00003
+      ang_accel_std: 0.0003
+      init_pos_std: 0.03
+      init_vel_std: 0.01
+      init_rot_std: 0.1
+      init_angvel_std: 0.05
+      shape_angle_gain: 1.0
     aspect_ratio: [0.5, 2.0]
 
   camera:
@@ -128,8 +141,8 @@ classes:
     dynamics: static
     noise: &tabletop_noise
       meas_std: [1.5, 1.5, 2.0, 2.0, 0.0262]
-      accel_std: 0.0001
-      ang_accel_std: 0.0015
+      accel_std: 0.00003
+      ang_accel_std: 0.0003
       init_pos_std: 0.03
       init_vel_std: 0.01
       init_rot_std: 0.1
