@@ -119,7 +119,7 @@ classes:
     up: y
     dynamics: static
     # The angle of the rectangle around a bowl says almost nothing about its pose: the outline
-    # (rim, belly and foot) is so nearly round that rectangles 20-60 deg apart enclose it within
+    # (rim, belly and foot) is so nearly round that rectangles 5-45 deg apart enclose it within
     # 0.01-0.9 % of the minimum area, so which one is smallest flips with tiny changes of the
     # view. A 1.5 deg angle std would make the filter over-confident in a wrong tilt
     # (docs/FILTER.md); 0.5 rad keeps the angle out of the fit.
