@@ -7,6 +7,9 @@ and prints markdown tables:
 
 * median / mean translation and rotation errors and coverage per scenario and tracker (the drone's
   rotation error is yaw-symmetric: the angle between the up axes, quadrotor symmetric about z);
+* with 95 % intervals of the medians that resample the sequences
+  (:func:`raptor.eval.pooled_median_ci`), and raptor's median relative to the single-frame
+  baseline's on the same sequences (:func:`raptor.eval.median_ratio_ci`);
 * per tabletop class (the tabletop seeds cycle over the six tabletop classes);
 * raptor's NEES consistency (see :func:`pose_nees`);
 * step time of each tracker;
@@ -46,7 +49,13 @@ import numpy as np
 from scipy.stats import chi2
 
 from raptor.baselines import track_filterpy, track_single_frame
-from raptor.eval import EvalConfig, FrameErrors, evaluate
+from raptor.eval import (
+    EvalConfig,
+    FrameErrors,
+    evaluate,
+    median_ratio_ci,
+    pooled_median_ci,
+)
 from raptor.geometry import matrix_from_quat, quat_conjugate, quat_multiply, quat_to_rotvec
 from raptor.io import PoseTable, Sequence, load_sequence
 from raptor.objects import ObjectClass
@@ -165,6 +174,18 @@ class Pool:
             "step_med_ms": float(np.median(st)) * 1e3 if st.size else nan,
         }
 
+    def median_ci(self, kind: str = "translation", level: float = 0.95) -> tuple[float, float]:
+        """Seed-bootstrap interval of the pooled median (``raptor.eval.pooled_median_ci``)."""
+        ci = pooled_median_ci(
+            self.translation if kind == "translation" else self.rotation, level=level,
+            n_boot=N_BOOT,
+        )
+        return ci.low, ci.high
+
+
+#: Bootstrap resamples for the confidence intervals (fixed generator seed: reproducible).
+N_BOOT = 2000
+
 
 @dataclass
 class ScenarioRun:
@@ -263,8 +284,10 @@ def format_report(
             for sc, r in runs.items() if r.seeds
         )
         + ". Errors are pooled over all frames that have an estimate; coverage is the share of "
-        "ground-truth frames with an estimate. Drone rotation error is yaw-symmetric (angle "
-        "between the up axes). raptor, raptor-no-ego and filterpy start from init.csv "
+        "ground-truth frames with an estimate; the 95 % CIs of the medians "
+        f"resample the sequences ({N_BOOT} seed-bootstrap draws; the frames of one sequence "
+        "are correlated, so the sequence is the unit). Drone rotation error is yaw-symmetric "
+        "(angle between the up axes). raptor, raptor-no-ego and filterpy start from init.csv "
         "(first-frame ground truth + uniform 2 cm noise per axis: the authors' 'started from "
         "the initial pose'; init.csv's std columns state that noise, 0.0115 m per axis and an "
         "exact rotation, and raptor starts with it); raptor-first-box from the first box; the "
@@ -272,22 +295,27 @@ def format_report(
         "poses, as the authors' filter ran with the ego pose; the issue's targets are checked "
         "on it, the variants are reported beside it.",
         "",
-        "| scenario | tracker | t median (m) | t mean (m) | r median (deg) | r mean (deg) "
-        "| coverage | step median (ms) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| scenario | tracker | t median (m) | t median 95 % CI | t mean (m) | r median (deg) "
+        "| r median 95 % CI | r mean (deg) | coverage | step median (ms) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for sc, run in runs.items():
         for name in TRACKERS:
-            s = run.pools[name].stats()
+            pool = run.pools[name]
+            s = pool.stats()
+            t_lo, t_hi = pool.median_ci("translation")
+            r_lo, r_hi = pool.median_ci("rotation")
             lines.append(
-                f"| {sc} | {name} | {_f(s['t_med'])} | {_f(s['t_mean'])} | {_f(s['r_med'], 2)} "
-                f"| {_f(s['r_mean'], 2)} | {_f(s['coverage'] * 100, 1)} % "
-                f"| {_f(s['step_med_ms'], 3)} |"
+                f"| {sc} | {name} | {_f(s['t_med'])} | {_f(t_lo)}-{_f(t_hi)} | {_f(s['t_mean'])} "
+                f"| {_f(s['r_med'], 2)} | {_f(r_lo, 2)}-{_f(r_hi, 2)} | {_f(s['r_mean'], 2)} "
+                f"| {_f(s['coverage'] * 100, 1)} % | {_f(s['step_med_ms'], 3)} |"
             )
         if sc in AUTHORS:
             a, b = AUTHORS[sc], AUTHORS_SINGLE[sc]
-            lines.append(f"| {sc} | authors' filter (paper setup) | {a[0]} | | {a[1]} | | | 5.6 |")
-            lines.append(f"| {sc} | authors' single-frame | {b[0]} | | {b[1]} | | | |")
+            lines.append(
+                f"| {sc} | authors' filter (paper setup) | {a[0]} | | | {a[1]} | | | | 5.6 |"
+            )
+            lines.append(f"| {sc} | authors' single-frame | {b[0]} | | | {b[1]} | | | | |")
     if "tabletop" in runs and runs["tabletop"].per_class:
         lines += [
             "",
@@ -340,6 +368,23 @@ def format_report(
             )
     lines += ["", "Targets (issue 3, item 9):", ""]
     lines += [f"- {t}" for t in check_targets(runs)]
+    lines += [
+        "",
+        "raptor's translation median relative to the single-frame baseline's on the same "
+        "sequences (information, not a target: how much the filter adds whatever the draw's "
+        "difficulty), with the authors' ratio:",
+        "",
+    ]
+    for sc, run in runs.items():
+        rci = median_ratio_ci(
+            run.pools["raptor"].translation, run.pools["single-frame"].translation, n_boot=N_BOOT
+        )
+        ratio, lo, hi = rci.value, rci.low, rci.high
+        extra = ""
+        if sc in AUTHORS:
+            a, b = AUTHORS[sc], AUTHORS_SINGLE[sc]
+            extra = f"; the authors' {a[0]} / {b[0]} = {a[0] / b[0]:.2f}"
+        lines.append(f"- {sc}: {_f(ratio, 2)} (95 % CI {_f(lo, 2)}-{_f(hi, 2)}){extra}")
     fp_fail = sum(r.pools["filterpy"].failures for r in runs.values())
     lines += [
         "",
@@ -390,10 +435,16 @@ def _targets_of(
     )
     if sc in AUTHORS:
         a = AUTHORS[sc]
+        pool = run.pools[tracker]
+        t_hi = pool.median_ci("translation")[1]
+        r_hi = pool.median_ci("rotation")[1]
         out.append(
             f"beats the authors' filter ({a[0]} m / {a[1]} deg): "
-            f"{mark(r['t_med'] < a[0] and r['r_med'] < a[1])}"
+            f"{mark(r['t_med'] < a[0] and r['r_med'] < a[1])} (upper ends of the 95 % CIs "
+            f"{t_hi:.3f} m / {r_hi:.2f} deg: "
+            + ("both below" if t_hi < a[0] and r_hi < a[1] else "not both below") + ")"
         )
+
     nl, dl, rl = (
         (run.nees, run.nees_dof, run.run_nees) if tracker == "raptor"
         else (run.nees_ne, run.nees_dof_ne, run.run_nees_ne)

@@ -35,6 +35,8 @@ from raptor.eval import (
     EvalConfig,
     evaluate,
     format_table,
+    median_ratio_ci,
+    pooled_median_ci,
     rotation_errors_deg,
     translation_errors,
     write_report,
@@ -392,3 +394,53 @@ def test_matching_is_by_key_not_row_order(seq_dir: Path) -> None:
     doubled = poses.take(np.concatenate([np.arange(len(poses)), [0]]))
     with pytest.raises(InputError, match="more than one row for frame 0, object 1"):
         evaluate(sequence, doubled)
+
+
+# ------------------------------------------------------------------ pooled medians over sequences
+
+
+def test_pooled_median_ci_resamples_sequences_not_frames() -> None:
+    # ten sequences whose errors sit at 1, 2, ..., 10 (100 frames each): the pooled median is
+    # 5.5, and a draw of ten sequences moves it by whole sequences, so the interval is wide.
+    # Resampling the 1000 frames instead would pin it to within a fraction of one step.
+    seqs = [np.full(100, float(k)) for k in range(1, 11)]
+    ci = pooled_median_ci(seqs, level=0.95, n_boot=500, seed=1)
+    assert ci.value == pytest.approx(5.5)
+    assert ci.sequences == 10
+    assert ci.low <= 4.0 and ci.high >= 7.0
+    assert 1.0 <= ci.low <= ci.value <= ci.high <= 10.0
+
+
+def test_pooled_median_ci_identical_sequences_and_edge_cases() -> None:
+    rng = np.random.default_rng(0)
+    one = rng.uniform(0.0, 1.0, 50)
+    ci = pooled_median_ci([one.copy() for _ in range(6)], n_boot=200)
+    assert ci.low == pytest.approx(float(np.median(one)))
+    assert ci.high == pytest.approx(float(np.median(one)))
+    # empty sequences are left out; one sequence has no interval; none has no value
+    single = pooled_median_ci([one, np.zeros(0)])
+    assert single.sequences == 1 and single.value == pytest.approx(float(np.median(one)))
+    assert np.isnan(single.low) and np.isnan(single.high)
+    assert np.isnan(pooled_median_ci([]).value)
+    # reproducible with the same seed
+    seqs = [rng.uniform(0.0, k, 30) for k in range(1, 8)]
+    assert pooled_median_ci(seqs, seed=3) == pooled_median_ci(seqs, seed=3)
+    with pytest.raises(ValueError, match="level"):
+        pooled_median_ci(seqs, level=1.5)
+
+
+def test_median_ratio_ci_draws_the_same_sequences_for_both() -> None:
+    # tracker B's errors are exactly twice A's on every sequence, and the sequences differ
+    # widely in difficulty: the ratio is 0.5 in every resample, so the interval is a point.
+    # Drawing the sequences of A and B independently would spread it widely.
+    rng = np.random.default_rng(2)
+    a = [rng.uniform(0.0, 1.0, 40) * scale for scale in (0.1, 1.0, 10.0, 3.0, 0.5)]
+    b = [2.0 * x for x in a]
+    ci = median_ratio_ci(a, b, n_boot=300)
+    assert ci.value == pytest.approx(0.5)
+    assert ci.low == pytest.approx(0.5) and ci.high == pytest.approx(0.5)
+    assert ci.sequences == 5
+    with pytest.raises(ValueError, match="sequences"):
+        median_ratio_ci(a, b[:3])
+    with pytest.raises(ValueError, match="only one"):
+        median_ratio_ci([a[0], np.zeros(0)], [b[0], b[1]])
