@@ -531,3 +531,26 @@ def test_noise_scale_updates_the_centre_only_and_restores_R() -> None:
     np.testing.assert_array_equal(centre._R, fresh()._R)
     with pytest.raises(ValueError, match="noise_scale"):
         fresh().update(z, noise_scale=np.array([1, 1, 0.5, 1, 1]))
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_covariance_caps_scale_with_the_distance_not_the_depth(backend: str) -> None:
+    # an object 4 m to the camera's right, barely in front of it (z = 0.2 m): what an ego
+    # filter holds while the camera looks away. Predicting without boxes must let the position
+    # uncertainty grow toward the cap at 0.25 x 4 m; caps on z (0.25 x 0.2 m = 5 cm) would
+    # shrink it while the object is out of view
+    from raptor.filter import PoseUKF, UKFConfig
+
+    obj = CLASSES["quadrotor"]
+    cfg = UKFConfig(backend=backend)  # type: ignore[arg-type]
+    f = PoseUKF.from_pose(obj, camera(), [4.0, 0.0, 0.2], upright_quaternion(obj),
+                          config=cfg, pos_std=0.02, rot_std=0.05)
+    stds = []
+    for _ in range(45):
+        f.predict(1.0 / 30.0)
+        stds.append(float(np.sqrt(f.covariance[0, 0])))
+    dist = float(np.linalg.norm(f.position))
+    assert np.all(np.diff(stds) > -1e-12)  # never shrinks (it grows until the cap)
+    assert stds[-1] > 0.3  # far beyond what caps on the depth would allow
+    cap = cfg.max_position_rel_std * dist
+    assert float(np.linalg.eigvalsh(f.covariance[0:3, 0:3]).max()) <= cap**2 * (1 + 1e-9)

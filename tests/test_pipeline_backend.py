@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from raptor.cli import main as cli_main
+from raptor.errors import InputError
 from raptor.eval import EvalConfig, evaluate
 from raptor.filter.manifold import boxminus
 from raptor.geometry import min_area_rect, transform_points
@@ -447,3 +448,29 @@ def test_init_csv_stated_uncertainty_sets_the_starting_covariance(tmp_path: Path
     _, r_stated = _errors(seq, stated.poses)
     _, r_plain = _errors(seq, plain.poses)
     assert r_stated < r_plain
+
+
+def test_mirror_twin_starts_with_more_velocity_uncertainty_along_the_line_of_sight(
+    drone_ego: Sequence,
+) -> None:
+    # when a twin starts it is the filter with the lean reflected (the velocity block is not
+    # touched by the reflection) plus mirror_twin_vel_std^2 on the velocity along the line of
+    # sight, and nothing else
+    for sv in (1.0, 0.0):
+        cfg = BackendConfig(ego_poses=drone_ego.root / "camera_poses.txt", mirror_twin_vel_std=sv)
+        backend = make_backend(drone_ego, cfg)
+        started = 0
+        for rec in iter_frames(backend, drone_ego.frames, drone_ego.boxes):
+            tr = backend._tracks.get(0)
+            if tr is None or tr.ukf is None or tr.mirror.twin is None:
+                continue
+            if tr.mirror.t_twin != rec.timestamp:
+                continue  # started in an earlier frame: it has been predicted and updated since
+            started += 1
+            los = tr.ukf.position / np.linalg.norm(tr.ukf.position)
+            Pv, Pv_twin = tr.ukf.covariance[3:6, 3:6], tr.mirror.twin.covariance[3:6, 3:6]
+            np.testing.assert_allclose(Pv_twin - Pv, sv * sv * np.outer(los, los), atol=1e-12)
+            np.testing.assert_allclose(tr.mirror.twin.state[3:6], tr.ukf.state[3:6])
+        assert started >= 2
+    with pytest.raises(InputError, match="mirror_twin_vel_std"):
+        BackendConfig(mirror_twin_vel_std=-1.0)

@@ -914,7 +914,8 @@ def gate_status_kernel(
 @njit(cache=True, fastmath=_FM)
 def exceeds_caps_at(P: np.ndarray, depth: float, cap_k: np.ndarray) -> bool:  # pragma: no cover
     """:func:`exceeds_caps` with the caps of :meth:`raptor.filter.PoseUKF._limit_covariance`:
-    ``cap_k (5,) = [pos_rel, vel_rel, rot, rate, max_depth]``, depth clamped to
+    ``cap_k (5,) = [pos_rel, vel_rel, rot, rate, max_depth]``; ``depth`` is the distance the
+    relative caps scale with (``PoseUKF._cap_distance``: ``|p|``), clamped to
     ``[0.1, max_depth]``."""
     d = min(max(depth, 0.1), cap_k[4])
     for k in range(3):

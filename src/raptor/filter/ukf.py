@@ -101,15 +101,17 @@ class UKFConfig:
         init_yaw_std: single-box initialisation std-dev (rad) about the up axis (yaw: not
             observable from one box) and about every axis for classes without an up axis.
         max_position_rel_std: cap on the position std-dev (any direction) as a fraction of the
-            depth, and ``max_rotation_std`` (rad) on the rotation std-dev. Beyond them (long gaps)
-            the sigma points would put the object behind the camera or wrap rotations past pi;
-            the covariance is then scaled down congruently (``D P D``, still SPD) on those rows.
-        max_velocity_rel_std: the same cap on the velocity std-dev, as a fraction of the depth
-            per second; ``max_angular_rate_std`` (rad/s) on the angular rate std-dev (they keep
-            P well conditioned over long gaps).
-        max_cap_depth_m: the depth used by the relative caps is at most this (m), so a lost
-            filter whose mean runs away in depth cannot let its covariance grow with it without
-            bound (P stays well conditioned).
+            distance ``|p|`` to the camera (not the depth ``z``, which falls toward zero for an
+            object beside a camera that looked away), and ``max_rotation_std`` (rad) on the
+            rotation std-dev. Beyond them (long gaps) the sigma points would put the object
+            behind the camera or wrap rotations past pi; the covariance is then scaled down
+            congruently (``D P D``, still SPD) on those rows.
+        max_velocity_rel_std: the same cap on the velocity std-dev, as a fraction of the
+            distance per second; ``max_angular_rate_std`` (rad/s) on the angular rate std-dev
+            (they keep P well conditioned over long gaps).
+        max_cap_depth_m: the distance used by the relative caps is at most this (m), so a lost
+            filter whose mean runs away cannot let its covariance grow with it without bound
+            (P stays well conditioned).
         max_consecutive_rejections: after this many consecutive ``REJECTED_OUTLIER`` boxes the
             next one is used anyway (status stays ``REJECTED_OUTLIER``, ``updated`` True): a
             long run of rejections means the prediction has drifted, not that every box is
@@ -605,12 +607,23 @@ class PoseUKF:
         self._apply_symmetry()
         self._limit_covariance()
 
+    def _cap_distance(self) -> float:
+        """The distance ``|p|`` (m) the relative caps scale with: the camera-to-object distance,
+        not the depth ``z``. With ego poses the filter frame is the current camera's, and
+        while the camera looks away (the object beside or behind it) ``z`` falls toward zero
+        or below though the object is as far away as before; caps on ``z`` then shrank the
+        covariance of a prediction that should have grown (seen on the drone's look-aways:
+        position NEES in the hundreds at the end of a 1 s gap)."""
+        x = self._x
+        return math.sqrt(float(x[0]) ** 2 + float(x[1]) ** 2 + float(x[2]) ** 2)
+
     def _limit_covariance(self) -> None:
         """Scale the position / velocity / rotation / rate rows and columns down to the caps."""
         P = self._P
         d = P.diagonal()
         cfg = self.config
-        depth = min(max(float(self._x[2]), _MIN_CAP_DEPTH_M), cfg.max_cap_depth_m)
+        dist = self._cap_distance()
+        depth = min(max(dist, _MIN_CAP_DEPTH_M), cfg.max_cap_depth_m)
         caps = (
             (cfg.max_position_rel_std * depth) ** 2,
             (cfg.max_velocity_rel_std * depth) ** 2,
@@ -618,7 +631,7 @@ class PoseUKF:
             cfg.max_angular_rate_std**2,
         )
         if self._numba:
-            if not _k.exceeds_caps_at(P, float(self._x[2]), self._cap_k):
+            if not _k.exceeds_caps_at(P, dist, self._cap_k):
                 return
         elif all(d[3 * b : 3 * b + 3].max() <= caps[b] for b in range(4)):
             return

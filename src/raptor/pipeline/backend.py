@@ -142,6 +142,12 @@ class BackendConfig:
         mirror_min_separation: a twin is started only when it is at least this far (rad) from
             the filter's lean (twice the lean along the line of sight): near zero lean the two
             coincide and comparing them says nothing, so the test waits until the lean grows.
+        mirror_twin_vel_std: std-dev (m/s) added to the twin's velocity along the line of sight
+            when it starts. The filter's velocity is what its own lean implied (with
+            ``quadrotor`` dynamics a lean is an acceleration), so a twin that kept it would be
+            judged with a velocity fitted to the other hypothesis; with this added it re-fits
+            the velocity to its own lean within the window. 1 m/s, the quadrotor's
+            ``init_vel_std``; 0 keeps the velocity as it is.
         init_min_pos_std, init_min_rot_std: floors (m, rad) on the uncertainty that init.csv's
             optional ``std_*`` columns state for an initial pose. A source may state an exact
             pose (the 6-PACK protocol's ground-truth rotation: std 0), but the filter's box model
@@ -169,6 +175,7 @@ class BackendConfig:
     mirror_window_s: float = 0.5
     mirror_margin: float = 3.0
     mirror_min_separation: float = 0.1
+    mirror_twin_vel_std: float = 1.0
     soften_before_reinit: bool = True
     init_min_pos_std: float = 0.001
     init_min_rot_std: float = 0.01
@@ -178,7 +185,7 @@ class BackendConfig:
             raise InputError(f"lost_after_s must be positive, not {self.lost_after_s}")
         for name in (
             "camera_accel_std", "camera_ang_accel_std", "camera_vel_std", "camera_angvel_std",
-            "init_min_pos_std", "init_min_rot_std",
+            "init_min_pos_std", "init_min_rot_std", "mirror_twin_vel_std",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
@@ -528,7 +535,9 @@ class BoxBackend:
             self._filter_classes[obj.name] = out
         return out
 
-    def _from_box(self, obj: ObjectClass, box: np.ndarray) -> PoseUKF:
+    def filter_from_box(self, obj: ObjectClass, box: np.ndarray) -> PoseUKF:
+        """A filter of class ``obj`` started from one box ``(5,)`` (:meth:`PoseUKF.from_box`,
+        with this back-end's filter settings, dynamics override and :meth:`filter_class`)."""
         return PoseUKF.from_box(
             self.filter_class(obj), self.camera, box, config=self.config.ukf,
             dynamics=self._dynamics_model(),
@@ -566,17 +575,23 @@ class BoxBackend:
             np.asarray(init.quat_xyzw[row], dtype=np.float64), pos_std, rot_std,
         )
 
-    def _camera_pose(self, timestamp: float) -> tuple[np.ndarray, np.ndarray] | None:
+    def camera_pose(self, timestamp: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(R_world_cam (3, 3), p_world_cam (3,))`` at ``timestamp`` from the ego poses
+        (interpolated, :func:`camera_pose_at`), or None without ego poses."""
         return None if self.ego is None else camera_pose_at(self.ego, timestamp)
 
     def _upright(self, tr: _Track, cam_now: tuple[np.ndarray, np.ndarray] | None) -> None:
         """Apply the upright prior of :class:`BackendConfig` to ``tr``'s filter."""
         if tr.ukf is not None:
-            self._upright_ukf(tr.ukf, tr.obj, cam_now)
+            self.apply_upright(tr.ukf, tr.obj, cam_now)
 
-    def _upright_ukf(
+    def apply_upright(
         self, ukf: PoseUKF, obj: ObjectClass, cam_now: tuple[np.ndarray, np.ndarray] | None
     ) -> None:
+        """The upright prior (:meth:`PoseUKF.update_upright`, ``BackendConfig.upright_std``) on
+        ``ukf`` of class ``obj`` whose state is in the camera frame ``cam_now``: the world's up
+        from the ego pose, camera ``-y`` with ``level_camera``; nothing for a class without an
+        ``up`` axis, without a known up, or with ``upright_std = inf``."""
         std = self.config.upright_std
         if obj.up_axis is None or not math.isfinite(std):
             return
@@ -597,7 +612,7 @@ class BoxBackend:
             return np.array([0.0, -1.0, 0.0])
         return None
 
-    def _set_up_direction(
+    def set_up_direction(
         self, ukf: PoseUKF, obj: ObjectClass, cam: tuple[np.ndarray, np.ndarray] | None
     ) -> None:
         """Tell a dynamics model that uses the world's up (``up_cam``, e.g. ``quadrotor``) where
@@ -610,7 +625,7 @@ class BoxBackend:
             dyn.up_axis_obj = tuple(float(c) for c in obj.up_axis)  # type: ignore[attr-defined]
         dyn.up_cam = up
 
-    def _soften(self, ukf: PoseUKF, obj: ObjectClass, box: np.ndarray) -> PoseUKF | None:
+    def soften(self, ukf: PoseUKF, obj: ObjectClass, box: np.ndarray) -> PoseUKF | None:
         """After a run of rejected boxes: the filter with its initial uncertainty added back
         (``pose_init_covariance``), updated with ``box``, when the box passes that filter's gate;
         None when it does not (then the caller re-initialises from the box)."""
@@ -658,12 +673,12 @@ class BoxBackend:
         twin = state.twin
         if twin is not None:
             if dt > 0:
-                self._set_up_direction(twin, obj, cam_prev)
+                self.set_up_direction(twin, obj, cam_prev)
                 twin.predict(dt)
             if cam_prev is not None and cam_now is not None:
                 (R_old, p_old), (R_now, p_now) = cam_prev, cam_now
                 twin.transform_frame(R_now.T @ R_old, R_now.T @ (p_old - p_now))
-            self._upright_ukf(twin, obj, cam_now)
+            self.apply_upright(twin, obj, cam_now)
             if box is not None and res is not None:
                 force = bool(res.updated and res.status == GateStatus.NEAR_EDGE)
                 res_twin = twin.update(box, force=force, noise_scale=noise_scale)
@@ -684,7 +699,13 @@ class BoxBackend:
             u = matrix_from_quat(ukf.quaternion) @ np.asarray(up_axis, dtype=np.float64)
             separation = 2.0 * math.asin(min(1.0, abs(float(u @ los))))
             if separation >= self.config.mirror_min_separation:
-                state.twin = ukf.reflected_tilt(los)
+                twin = ukf.reflected_tilt(los)
+                sv = self.config.mirror_twin_vel_std
+                if sv > 0.0:
+                    add = np.zeros((12, 12))
+                    add[3:6, 3:6] = sv * sv * np.outer(los, los)
+                    twin = twin.inflated(add)
+                state.twin = twin
                 state.llr = 0.0
                 state.t_twin = timestamp
         return ukf
@@ -722,7 +743,7 @@ class BoxBackend:
             obj = self._class(str(self._init.class_name[i]))
             ukf = self.filter_from_init(obj, self._init, i)
             self._tracks[oid] = _Track(
-                oid, obj, ukf, timestamp, timestamp, cam=self._camera_pose(timestamp)
+                oid, obj, ukf, timestamp, timestamp, cam=self.camera_pose(timestamp)
             )
 
     def step(
@@ -737,7 +758,7 @@ class BoxBackend:
         self._last_frame = frame
         t_frame = time.perf_counter()
         self._start_from_init(frame, timestamp)
-        cam_now = self._camera_pose(timestamp)
+        cam_now = self.camera_pose(timestamp)
         by_oid: dict[int, Measurement] = {}
         for m in measurements:
             if m.object_id in by_oid:
@@ -752,7 +773,7 @@ class BoxBackend:
                 continue
             obj = self._class(m.class_name)
             t0 = time.perf_counter()
-            ukf = self._from_box(obj, np.asarray(m.box, float))
+            ukf = self.filter_from_box(obj, np.asarray(m.box, float))
             self._step_times.append(time.perf_counter() - t0)
             self._tracks[oid] = _Track(oid, obj, ukf, timestamp, timestamp, cam=cam_now)
             self._log_gate(frame, oid, OUTCOME_INITIALISED, np.nan)
@@ -774,7 +795,7 @@ class BoxBackend:
                 outcome = OUTCOME_INITIALISED  # (logged above)
             elif tr.ukf is None:
                 if meas is not None and self.config.reacquire:
-                    tr.ukf = self._from_box(tr.obj, np.asarray(meas.box, float))
+                    tr.ukf = self.filter_from_box(tr.obj, np.asarray(meas.box, float))
                     tr.t_filter = tr.t_accepted = timestamp
                     tr.cam = cam_now
                     outcome, status = OUTCOME_REINITIALISED, STATUS_TRACKING
@@ -788,7 +809,7 @@ class BoxBackend:
                 cam_prev = tr.cam
                 res: GateResult | None = None
                 if dt > 0:
-                    self._set_up_direction(tr.ukf, tr.obj, cam_prev)
+                    self.set_up_direction(tr.ukf, tr.obj, cam_prev)
                     tr.ukf.predict(dt)
                     tr.t_filter = timestamp
                 self._to_frame(tr, cam_now)
@@ -811,13 +832,13 @@ class BoxBackend:
                         tr.rejections = 0
                         box = np.asarray(meas.box, float)
                         soft = (
-                            self._soften(tr.ukf, tr.obj, box)
+                            self.soften(tr.ukf, tr.obj, box)
                             if res.status != GateStatus.FILTER_DIVERGED else None
                         )
                         if soft is not None:  # the estimate was over-confident, not lost
                             tr.ukf, outcome, updated = soft, OUTCOME_SOFTENED, True
                         else:
-                            tr.ukf = self._from_box(tr.obj, box)
+                            tr.ukf = self.filter_from_box(tr.obj, box)
                             tr.cam = cam_now
                         tr.t_filter = tr.t_accepted = timestamp
                         status = STATUS_TRACKING

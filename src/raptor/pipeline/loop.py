@@ -608,7 +608,7 @@ class ImageLoop:
 
     def _new_ukf_box(self, obj: ObjectClass, box: np.ndarray) -> PoseUKF:
         """A filter started from one angled box (Sec. 3.1), as the back-end starts one."""
-        return self._backend._from_box(obj, box)
+        return self._backend.filter_from_box(obj, box)
 
     def _first_box(self, tracker: BoxTracker, image: np.ndarray, det: Detection) -> tuple[
         np.ndarray, float, str, bool
@@ -669,7 +669,7 @@ class ImageLoop:
         tr.step_dt, tr.step_cam_prev = max(dt, 0.0), cam_prev
         tr.step_ukf, tr.step_box = tr.ukf, None
         if dt > 0:
-            be._set_up_direction(tr.ukf, tr.obj, cam_prev)
+            be.set_up_direction(tr.ukf, tr.obj, cam_prev)
             tr.ukf.predict(dt)
             tr.t_filter = t
         if cam_now is not None:
@@ -677,7 +677,7 @@ class ImageLoop:
                 (R_old, p_old), (R_now, p_now) = cam_prev, cam_now
                 tr.ukf.transform_frame(R_now.T @ R_old, R_now.T @ (p_old - p_now))
             tr.cam = cam_now
-        be._upright_ukf(tr.ukf, tr.obj, cam_now)
+        be.apply_upright(tr.ukf, tr.obj, cam_now)
 
     def _start_from_init(self, frame: Frame) -> list[TrackEvent]:
         if self._init is None:
@@ -716,7 +716,7 @@ class ImageLoop:
         predicted: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
         t0 = clock()
-        self._cam_now = self._backend._camera_pose(t)
+        self._cam_now = self._backend.camera_pose(t)
         init_events = self._start_from_init(frame)
         started_now = {ev.object_id for ev in init_events}
         events.extend(init_events)
@@ -998,7 +998,7 @@ class ImageLoop:
         if g is not None and not updated and g.status is not GateStatus.NEAR_EDGE:
             tr.rejections += 1
             n_max = max(1, self.config.max_consecutive_rejections)
-            soft = (self._backend._soften(tr.ukf, tr.obj, box)
+            soft = (self._backend.soften(tr.ukf, tr.obj, box)
                     if not restart_filter and tr.rejections >= n_max
                     and g.status is not GateStatus.FILTER_DIVERGED else None)
             if soft is not None:
