@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -582,6 +582,20 @@ def _check_level(level: float, n_boot: int) -> None:
         raise ValueError(f"n_boot must be at least 1, got {n_boot}")
 
 
+def _seed_bootstrap(
+    stat: Callable[[list[int]], float], n: int, level: float, n_boot: int, seed: int
+) -> tuple[float, float]:
+    """Percentile interval of ``stat(pick)`` over ``n_boot`` draws of ``n`` sequence indices
+    with replacement (``pick`` lists the drawn indices into the caller's sequences)."""
+    rng = np.random.default_rng(seed)
+    vals = np.empty(n_boot)
+    for b in range(n_boot):
+        vals[b] = stat(rng.integers(0, n, size=n).tolist())
+    tail = 50.0 * (1.0 - level)
+    lo, hi = np.percentile(vals, [tail, 100.0 - tail])
+    return float(lo), float(hi)
+
+
 def pooled_median_ci(
     per_sequence: list[np.ndarray], level: float = 0.95, n_boot: int = 2000, seed: int = 0
 ) -> MedianInterval:
@@ -613,14 +627,11 @@ def pooled_median_ci(
     value = float(np.median(np.concatenate(arrays)))
     if len(arrays) < 2:
         return MedianInterval(value, nan, nan, level, 1)
-    rng = np.random.default_rng(seed)
-    meds = np.empty(n_boot)
-    for b in range(n_boot):
-        pick = rng.integers(0, len(arrays), size=len(arrays))
-        meds[b] = np.median(np.concatenate([arrays[i] for i in pick]))
-    tail = 50.0 * (1.0 - level)
-    lo, hi = np.percentile(meds, [tail, 100.0 - tail])
-    return MedianInterval(value, float(lo), float(hi), level, len(arrays))
+    lo, hi = _seed_bootstrap(
+        lambda pick: float(np.median(np.concatenate([arrays[i] for i in pick]))),
+        len(arrays), level, n_boot, seed,
+    )
+    return MedianInterval(value, lo, hi, level, len(arrays))
 
 
 def median_ratio_ci(
@@ -651,7 +662,7 @@ def median_ratio_ci(
     if not keep:
         return MedianInterval(nan, nan, nan, level, 0)
 
-    def ratio(idx: np.ndarray | list[int]) -> float:
+    def ratio(idx: list[int]) -> float:
         return float(
             np.median(np.concatenate([num[i] for i in idx]))
             / np.median(np.concatenate([den[i] for i in idx]))
@@ -660,14 +671,10 @@ def median_ratio_ci(
     value = ratio(keep)
     if len(keep) < 2:
         return MedianInterval(value, nan, nan, level, 1)
-    rng = np.random.default_rng(seed)
-    vals = np.empty(n_boot)
-    kept = np.asarray(keep)
-    for b in range(n_boot):
-        vals[b] = ratio(kept[rng.integers(0, len(kept), size=len(kept))].tolist())
-    tail = 50.0 * (1.0 - level)
-    lo, hi = np.percentile(vals, [tail, 100.0 - tail])
-    return MedianInterval(value, float(lo), float(hi), level, len(keep))
+    lo, hi = _seed_bootstrap(
+        lambda pick: ratio([keep[i] for i in pick]), len(keep), level, n_boot, seed
+    )
+    return MedianInterval(value, lo, hi, level, len(keep))
 
 
 def _ecdf(values: np.ndarray, total: int) -> tuple[np.ndarray, np.ndarray]:

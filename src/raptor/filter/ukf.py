@@ -66,7 +66,7 @@ _GATE_STATUS = (GateStatus.ACCEPTED, GateStatus.REJECTED_OUTLIER, GateStatus.NEA
 _CHI2_MEDIAN_5 = 4.35146
 #: the relative covariance caps use a depth of at least this (m): a coasting estimate whose
 #: mean drifts to the camera plane must not have its covariance collapse with the depth
-_MIN_CAP_DEPTH_M = 0.1
+_MIN_CAP_DISTANCE_M = 0.1
 
 
 def _chi2_ppf5(p: float) -> float:
@@ -613,7 +613,7 @@ class PoseUKF:
         while the camera looks away (the object beside or behind it) ``z`` falls toward zero
         or below though the object is as far away as before; caps on ``z`` then shrank the
         covariance of a prediction that should have grown (seen on the drone's look-aways:
-        position NEES in the hundreds at the end of a 1 s gap)."""
+        position NEES in the hundreds at the end of a 0.8 s gap)."""
         x = self._x
         return math.sqrt(float(x[0]) ** 2 + float(x[1]) ** 2 + float(x[2]) ** 2)
 
@@ -623,10 +623,10 @@ class PoseUKF:
         d = P.diagonal()
         cfg = self.config
         dist = self._cap_distance()
-        depth = min(max(dist, _MIN_CAP_DEPTH_M), cfg.max_cap_depth_m)
+        d_cap = min(max(dist, _MIN_CAP_DISTANCE_M), cfg.max_cap_depth_m)
         caps = (
-            (cfg.max_position_rel_std * depth) ** 2,
-            (cfg.max_velocity_rel_std * depth) ** 2,
+            (cfg.max_position_rel_std * d_cap) ** 2,
+            (cfg.max_velocity_rel_std * d_cap) ** 2,
             cfg.max_rotation_std**2,
             cfg.max_angular_rate_std**2,
         )
