@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import platform
+import shlex
 import sys
 import tempfile
 import time
@@ -505,7 +506,7 @@ def main(argv: list[str] | None = None) -> int:
                 run_one(sc, seed, frames, Path(tmp), run, config)
                 print(f"{sc} seed {seed} done ({time.perf_counter() - t0:.0f} s)",
                       file=sys.stderr)
-    command = "python benchmarks/bench_backend_accuracy.py " + " ".join(
+    command = "python benchmarks/bench_backend_accuracy.py " + shlex.join(
         argv if argv is not None else sys.argv[1:]
     )
     heading = "## " + args.title

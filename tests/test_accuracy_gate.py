@@ -3,13 +3,14 @@
 Thresholds sit with a margin (about 1.5x, at least a few mm / a degree) above the errors measured
 when the gate was set (150 frames each):
 
-* drone seed 7 with camera poses (ego; ``quadrotor`` dynamics + mirror test): 0.043 m / 3.00 deg
-  median, 88.7 % coverage (0.063 m / 2.95 deg before the drone's noise was re-tuned and the
-  mirror twin reflected in the line of sight; 0.076 m / 4.6 deg with the constant-velocity
-  model); without them (level camera, upright prior): 0.149 m / 6.83 deg, 88.0 % (0.112 m /
-  4.50 deg before adaptive fading, ``UKFConfig.fading_window``; over drone seeds 0-39 at 150
-  frames fading leaves this configuration's medians as they were: 0.154 m / 5.29 deg against
-  0.153 m / 5.20 deg);
+* drone seed 7 with camera poses (ego; ``quadrotor`` dynamics + mirror test): 0.035 m / 1.68 deg
+  median, 88.7 % coverage in the current revision (0.043 m / 3.00 deg when the gate was set;
+  0.063 m / 2.95 deg before the drone's noise was re-tuned and the mirror twin reflected in the
+  line of sight; 0.076 m / 4.6 deg with the constant-velocity model); without them (level
+  camera, upright prior): 0.149 m / 6.07 deg now, 88.0 % (6.83 deg when the gate was set;
+  0.112 m / 4.50 deg before adaptive fading, ``UKFConfig.fading_window``; over drone seeds 0-39
+  at 150 frames fading leaves this configuration's medians as they were: 0.154 m / 5.29 deg
+  against 0.153 m / 5.20 deg);
 * tabletop can seed 8 with ego: 0.7 mm / 0.35 deg, 100 %; tabletop camera seed 9 with ego:
   1.3 mm / 0.87 deg, 100 %.
 

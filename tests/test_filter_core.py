@@ -362,6 +362,34 @@ def test_reflected_tilt_mirrors_the_up_axis_and_keeps_the_rest() -> None:
     assert not np.allclose(twin.covariance, f.covariance)
 
 
+def test_reflected_tilt_twin_leans_as_the_mirror_image_over_time() -> None:
+    # the twin is the mirror image of the filter's whole attitude motion, not of one instant:
+    # with the lean toward the camera growing, the twin's lean away from it grows (w' = -M w).
+    # Turning w by the reflection's rotation instead kept the tilt rate, so the twin's lean ran
+    # back through zero onto the filter's side
+    from raptor.filter import PoseUKF
+    from raptor.geometry import quat_from_rotvec as qrv
+
+    obj = CLASSES["quadrotor"]
+    q = quat_multiply(qrv(np.array([0.25, 0.0, 0.0])), upright_quaternion(obj))
+    P = np.eye(12) * 1e-4
+    n = np.array([0.1, -0.05, 1.0])
+    n /= np.linalg.norm(n)
+    M = np.eye(3) - 2.0 * np.outer(n, n)
+    f = PoseUKF(obj, camera(), [0.3, -0.2, 4.0], q, P, v=[0.2, 0.0, -0.5],
+                w=[0.4, 0.1, -0.2], dynamics=get_dynamics("constant_velocity"))
+    twin = f.reflected_tilt(n)
+    ez = np.array([0.0, 0.0, 1.0])
+    for _ in range(5):
+        f.predict(0.1)
+        twin.predict(0.1)
+        u = matrix_from_quat(f.quaternion) @ ez
+        u2 = matrix_from_quat(twin.quaternion) @ ez
+        np.testing.assert_allclose(u2, M @ u, atol=1e-9)
+    # the part of the rate about the line of sight (the roll the boxes see) is the filter's
+    assert float(twin.state[10:13] @ n) == pytest.approx(float(f.state[10:13] @ n), abs=1e-9)
+
+
 def test_shape_angle_gain_inflates_the_angle_variance_of_near_square_boxes() -> None:
     from raptor.filter import PoseUKF, UKFConfig
 

@@ -474,3 +474,41 @@ def test_mirror_twin_starts_with_more_velocity_uncertainty_along_the_line_of_sig
         assert started >= 2
     with pytest.raises(InputError, match="mirror_twin_vel_std"):
         BackendConfig(mirror_twin_vel_std=-1.0)
+
+
+def test_mirror_window_stays_open_while_the_object_coasts(drone_ego: Sequence) -> None:
+    # a twin running when the boxes stop is neither judged nor replaced until a box comes back:
+    # through the gap the two hypotheses' predictions drift apart (their leans push opposite
+    # ways) and the reported mixture keeps that spread; the first box after the gap decides
+    cfg = BackendConfig(ego_poses=drone_ego.root / "camera_poses.txt", lost_after_s=5.0)
+    timestamps = dict(zip(drone_ego.frames.frame.tolist(), drone_ego.frames.timestamp.tolist(),
+                          strict=True))
+    # find a frame where a twin runs, with room for a 1 s gap after it
+    backend = make_backend(drone_ego, cfg)
+    start = None
+    for rec in iter_frames(backend, drone_ego.frames, drone_ego.boxes):
+        tr = backend._tracks.get(0)
+        if (rec.frame > 20 and tr is not None and tr.mirror.twin is not None
+                and tr.mirror.t_twin < rec.timestamp and rec.frame + 40 < len(timestamps)):
+            start = rec.frame
+            break
+    assert start is not None
+    gap = [f for f in timestamps if start < f and timestamps[f] - timestamps[start] <= 1.0]
+    assert timestamps[gap[-1]] - timestamps[start] > cfg.mirror_window_s
+    keep = ~np.isin(drone_ego.boxes.frame, gap)
+    backend = make_backend(drone_ego, cfg)
+    seen: list[tuple[int, float, int, float]] = []
+    for rec in iter_frames(backend, drone_ego.frames, drone_ego.boxes.take(np.flatnonzero(keep))):
+        tr = backend._tracks[0]
+        if rec.frame >= start and tr.mirror.twin is not None:
+            _, P = reported_state(tr.ukf, tr.mirror)
+            spread = float(np.trace(P[:3, :3]))
+            seen.append((rec.frame, tr.mirror.t_twin, tr.mirror.flips, spread))
+        if rec.frame > gap[-1]:
+            break
+    during = [s for s in seen if s[0] in gap]
+    assert len(during) == len(gap)  # the twin ran through the whole gap ...
+    assert len({s[1] for s in during}) == 1  # ... as the same twin (not restarted)
+    assert len({s[2] for s in during}) == 1  # and no switch was made without a box
+    # the two predictions drift apart: the reported position spread grows through the gap
+    assert during[-1][3] > 2.0 * during[0][3]

@@ -532,9 +532,14 @@ class PoseUKF:
         A box of an object seen from the side does not tell a lean toward the camera from the
         same lean away from it (the two outlines are mirror images); with ``n`` the horizontal
         line of sight the copy is that twin hypothesis. The rotation is ``q' = r q`` with ``r``
-        the minimal rotation taking ``u`` to ``u'``; the rotation and rate blocks of the
-        covariance and the angular rate are turned by ``r`` too. A class without an up axis gives
-        an unchanged copy.
+        the minimal rotation taking ``u`` to ``u'``, and the rotation and rate blocks of the
+        covariance are turned by ``r``. The angular rate (camera frame) is mirrored, as the
+        pseudo-vector it is: ``w' = -M w`` with ``M = I - 2 n n^T``, so that the twin's up axis
+        moves as the mirror image of the filter's (``d/dt (M u) = (-M w) x (M u)``): a lean
+        toward the camera that is growing becomes a lean away that is growing. (Turning ``w``
+        by ``r`` instead keeps the rate of tilt about the axis ``u x u'``, so the twin's lean
+        ran the filter's way, through zero onto the filter's own side.) A class without an up
+        axis gives an unchanged copy.
         """
         from raptor.geometry import matrix_from_quat, quat_from_rotvec
 
@@ -555,7 +560,8 @@ class PoseUKF:
         Rr = matrix_from_quat(r_q)
         x = twin._x
         x[6:10] = quat_normalize(quat_multiply(r_q, x[6:10]))
-        x[10:13] = Rr @ x[10:13]
+        w = x[10:13]
+        x[10:13] = 2.0 * float(w @ n) * n - w  # -M w
         B = np.eye(12)
         B[6:9, 6:9] = Rr
         B[9:12, 9:12] = Rr

@@ -128,8 +128,9 @@ class BackendConfig:
             with the lean mirrored in the line of sight (:meth:`PoseUKF.reflected_tilt`; under
             orthographic projection the two outlines are the same, so one box cannot tell a
             lean toward the camera from one away from it) is run on the same boxes for
-            ``mirror_window_s`` seconds; the filter is replaced by the twin when the twin
-            explains the window's boxes better by more than ``mirror_margin``
+            ``mirror_window_s`` seconds (closed on the first frame with a box after that: a
+            window does not end while the object coasts); the filter is replaced by the twin
+            when the twin explains the window's boxes better by more than ``mirror_margin``
             (log-likelihood); then a new twin is started. While a twin runs, the reported
             covariance is the two-hypothesis mixture's (see :func:`reported_state`).
             0 disables the test.
@@ -665,7 +666,8 @@ class BoxBackend:
         """One frame of the twin-lean test, after ``ukf`` was predicted by ``dt`` to
         ``timestamp``, moved from ``cam_prev`` to ``cam_now`` and updated with ``box`` (gate
         result ``res``; both None without a box): the twin takes the same steps, the two
-        likelihoods are compared, and at the end of the window the twin replaces the filter
+        likelihoods are compared, and at the end of the window (on a frame with a box: the
+        window is held open while the object coasts) the twin replaces the filter
         when it explains the boxes better by ``mirror_margin``; then a new twin starts when it
         is distinct. The twin takes the box as the filter did: with the same ``noise_scale``
         (:meth:`PoseUKF.update`), and forced when the filter's update was (a ``near_edge`` box
@@ -683,7 +685,14 @@ class BoxBackend:
                 force = bool(res.updated and res.status == GateStatus.NEAR_EDGE)
                 res_twin = twin.update(box, force=force, noise_scale=noise_scale)
                 state.llr += _log_likelihood(res) - _log_likelihood(res_twin)
-        if twin is not None and timestamp - state.t_twin >= self.config.mirror_window_s:
+        # the window closes on a frame with a box: while the object coasts (no boxes) the two
+        # hypotheses' predictions drift apart (their leans push opposite ways), the mixture
+        # covariance keeps that spread, and the first box after the gap tells them apart
+        if (
+            twin is not None
+            and box is not None
+            and timestamp - state.t_twin >= self.config.mirror_window_s
+        ):
             if state.llr < -self.config.mirror_margin:
                 ukf = twin
                 state.flips += 1
