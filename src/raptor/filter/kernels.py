@@ -912,12 +912,14 @@ def gate_status_kernel(
 
 
 @njit(cache=True, fastmath=_FM)
-def exceeds_caps_at(P: np.ndarray, depth: float, cap_k: np.ndarray) -> bool:  # pragma: no cover
+def exceeds_caps_at(
+    P: np.ndarray, distance: float, cap_k: np.ndarray
+) -> bool:  # pragma: no cover
     """:func:`exceeds_caps` with the caps of :meth:`raptor.filter.PoseUKF._limit_covariance`:
-    ``cap_k (5,) = [pos_rel, vel_rel, rot, rate, max_depth]``; ``depth`` is the distance the
-    relative caps scale with (``PoseUKF._cap_distance``: ``|p|``), clamped to
-    ``[0.1, max_depth]``."""
-    d = min(max(depth, 0.1), cap_k[4])
+    ``cap_k (6,) = [pos_rel, vel_rel, rot, rate, max_distance, min_distance]``; ``distance``
+    is the one the relative caps scale with (``PoseUKF._cap_distance``: ``|p|``), clamped to
+    ``[min_distance, max_distance]``."""
+    d = min(max(distance, cap_k[5]), cap_k[4])
     for k in range(3):
         if P[k, k] > (cap_k[0] * d) ** 2 or P[3 + k, 3 + k] > (cap_k[1] * d) ** 2:
             return True

@@ -64,8 +64,8 @@ _NO_PARAMS = np.zeros(7)  # kernel dynamics parameters of models that take none
 _GATE_STATUS = (GateStatus.ACCEPTED, GateStatus.REJECTED_OUTLIER, GateStatus.NEAR_EDGE)
 
 _CHI2_MEDIAN_5 = 4.35146
-#: the relative covariance caps use a depth of at least this (m): a coasting estimate whose
-#: mean drifts to the camera plane must not have its covariance collapse with the depth
+#: the relative covariance caps use a distance of at least this (m): a coasting estimate whose
+#: mean drifts to the camera must not have its covariance collapse with the distance
 _MIN_CAP_DISTANCE_M = 0.1
 
 
@@ -285,7 +285,7 @@ class PoseUKF:
         cfg = self.config
         self._cap_k = np.array([cfg.max_position_rel_std, cfg.max_velocity_rel_std,
                                 cfg.max_rotation_std, cfg.max_angular_rate_std,
-                                cfg.max_cap_depth_m])  # fmt: skip
+                                cfg.max_cap_depth_m, _MIN_CAP_DISTANCE_M])  # fmt: skip
         self._wh = (float(camera.width), float(camera.height))
         self._xb = np.empty(13)  # double buffers of the compiled path
         self._Pb = np.empty((12, 12))
