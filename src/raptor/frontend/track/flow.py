@@ -453,16 +453,17 @@ class FlowTracker:
         accepted = False
         if sil is not None and sil.box is not None:
             ratio = sil.area_px / max(prop[2] * prop[3], 1.0)
-            shift = float(np.hypot(*(sil.box[:2] - prop[:2]))) / max(prop[2], prop[3], 1.0)
+            centre_shift = (float(np.hypot(*(sil.box[:2] - prop[:2])))
+                            / max(prop[2], prop[3], 1.0))
             size_ok = (sil.box[2] * sil.box[3]) / max(prop[2] * prop[3], 1.0)
             if searching:
                 a = sil.box[2] * sil.box[3] / max(self._ref_area, 1.0)
                 accepted = 0.3 < a < 3.0
             else:
                 ref = sil.box[2] * sil.box[3] / max(self._ref_area, 1.0)
-                accepted = (1.0 / cfg.max_area_ratio < size_ok < cfg.max_area_ratio
-                            and ref < cfg.max_ref_ratio
-                            and shift < cfg.max_centre_shift and ratio > 0.02)
+                accepted = bool(1.0 / cfg.max_area_ratio < size_ok < cfg.max_area_ratio
+                                and ref < cfg.max_ref_ratio
+                                and centre_shift < cfg.max_centre_shift and ratio > 0.02)
             if accepted:
                 box = sil.box
                 if not searching and cfg.max_side_growth_px + cfg.max_side_growth > 0:

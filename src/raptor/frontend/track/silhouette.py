@@ -51,6 +51,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 
 from raptor._jit import compiled
 from raptor.geometry import box_corners, canonical_box
@@ -621,9 +622,10 @@ def _refine_outline(crop: np.ndarray, mask: np.ndarray, roi: Roi,
     refined = (alpha >= 0.5).astype(np.uint8)
     # pixels that join the mask only extend it: a blob of them alone (a dark speck of the
     # background beside the object) is not the object
-    n, labels = cv2.connectedComponents(refined, connectivity=8)
+    n, labels_cv = cv2.connectedComponents(refined, connectivity=8)
     if n <= 1:
         return None
+    labels: npt.NDArray[np.int32] = np.asarray(labels_cv)
     touch = np.bincount(labels[mask > 0], minlength=n) > 0
     touch[0] = False
     if not touch[1:].all():
