@@ -55,6 +55,20 @@ if [ "$(.venv/bin/uv --version 2>/dev/null | cut -d' ' -f2)" != "$uv_version" ];
     "$PY" -m pip --python .venv/bin/python install -q --disable-pip-version-check \
         "uv==$uv_version" 2>&1 | { grep -v '^WARNING: Location' || true; } >&2
 fi
+# torch is the CPU wheel on this machine's disk: uv.lock pins it by version and path, but uv
+# records no hash for a local flat index, so the wheel's hash is checked here.
+TORCH_WHEEL_SHA256=6746dbcbeb526eb61330b76b41ff1b4eb848951103a892eeb080dfa2b264667b
+torch_wheel=$(awk '/^name = "torch"$/ { t = 1 } t && /path = / { gsub(/.*path = "|".*/, ""); print; exit }' uv.lock)
+if [ -n "$torch_wheel" ]; then
+    if [ ! -f "$torch_wheel" ]; then
+        log "error: uv.lock's torch wheel $torch_wheel is not on this machine (docs/SETUP.md)"
+        exit 1
+    fi
+    if [ "$(sha256sum "$torch_wheel" | cut -d' ' -f1)" != "$TORCH_WHEEL_SHA256" ]; then
+        log "error: $torch_wheel is not the wheel uv.lock was made with (sha256 differs)"
+        exit 1
+    fi
+fi
 log "installing uv.lock into .venv (extras: ${EXTRAS[*]})"
 extra_args=()
 for extra in "${EXTRAS[@]}"; do extra_args+=(--extra "$extra"); done
