@@ -11,14 +11,20 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from raptor.errors import InputError
 
 if TYPE_CHECKING:
-    from raptor.io import BoxTable
-    from raptor.pipeline import BackendConfig
+    from raptor.camera import Camera
+    from raptor.frontend.detect import Detector
+    from raptor.io import BoxTable, PoseTable, Sequence
+    from raptor.objects import ObjectClass
+    from raptor.pipeline import BackendConfig, LoopConfig, LoopResult, LoopSink
+    from raptor.pipeline.loop import ImageLoop
+    from raptor.pipeline.sinks import OverlaySink
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -109,138 +115,48 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 @dataclasses.dataclass(frozen=True)
-class TrackOptions:
-    """What ``raptor track`` was asked to do (built from the command line)."""
+class Outputs:
+    """What ``raptor track`` writes besides poses.csv and tum/, and whether it evaluates."""
 
-    sequence: Path
     out: Path
-    boxes: Path | None = None
-    use_init: bool | None = None
-    gate_probability: float | None = None
-    lost_after_s: float | None = None
-    dynamics: str | None = None
     evaluate: bool = True
     symmetric: tuple[tuple[str, str], ...] = ()
-    ego: str | None = None  # camera poses T_world_cam (TUM path) or "auto" = SEQ/camera_poses.txt
+    video: Path | None = None
+    show: bool = False
+    bag_out: Path | None = None
 
 
-def resolve_ego(ego: str | None, root: Path) -> Path | None:
-    """The camera-pose file for ``--ego`` (``auto`` = ``root/camera_poses.txt``), or None.
+@dataclasses.dataclass(frozen=True)
+class BoxesJob:
+    """``raptor track`` on recorded boxes: the sequence, its boxes and the back-end's settings."""
 
-    Raises:
-        InputError: ``auto`` without ``root/camera_poses.txt``, or a path that does not exist.
-    """
-    if ego is None:
-        return None
-    if ego == "auto":
-        path = Path(root) / "camera_poses.txt"
-        if not path.is_file():
-            raise InputError("--ego auto needs SEQ/camera_poses.txt", path)
-        return path
-    path = Path(ego)
-    if not path.is_file():
-        raise InputError("--ego: no such camera-pose file", path)
-    return path
+    sequence: Path
+    boxes: Path | None
+    backend: BackendConfig
+    outputs: Outputs
 
 
-def options_from_args(args: argparse.Namespace) -> TrackOptions:
-    from raptor.cli.evaluate import parse_symmetric
+@dataclasses.dataclass(frozen=True)
+class ImageJob:
+    """``raptor track`` on images: the input, how to read it, the detector and the loop."""
 
-    if args.gate_prob is not None and not 0.0 < args.gate_prob < 1.0:
-        raise InputError(f"--gate-prob must be in (0, 1), got {args.gate_prob}")
-    if args.lost_after is not None and not args.lost_after > 0:
-        raise InputError(f"--lost-after must be > 0 seconds, got {args.lost_after}")
-    return TrackOptions(
-        sequence=args.sequence,
-        out=args.out,
-        boxes=args.boxes,
-        use_init=False if args.no_init else None,
-        gate_probability=args.gate_prob,
-        lost_after_s=args.lost_after,
-        dynamics=args.dynamics,
-        evaluate=not args.no_eval,
-        symmetric=tuple(parse_symmetric(args.symmetric).items()),
-        ego=getattr(args, "ego", None),
-    )
-
-
-def backend_config(options: TrackOptions) -> BackendConfig:
-    """The :class:`raptor.pipeline.BackendConfig` for ``options``."""
-    from raptor.filter import UKFConfig, available_dynamics
-    from raptor.pipeline import BackendConfig
-
-    if options.dynamics is not None and options.dynamics not in available_dynamics():
-        raise InputError(
-            f"unknown dynamics {options.dynamics!r}; available: {', '.join(available_dynamics())}"
-        )
-    ukf = UKFConfig()
-    if options.gate_probability is not None:
-        ukf = dataclasses.replace(ukf, gate_probability=options.gate_probability)
-    base = BackendConfig()
-    return BackendConfig(
-        ukf=ukf,
-        lost_after_s=base.lost_after_s if options.lost_after_s is None else options.lost_after_s,
-        use_init=options.use_init,
-        dynamics=options.dynamics,
-        ego_poses=resolve_ego(options.ego, options.sequence),
-    )
-
-
-def run_backend(options: TrackOptions, *, show_progress: bool = True) -> int:
-    """The back-end path of ``raptor track``: load, track (writing poses.csv as it goes), write
-    TUM files, print the summary and the evaluation."""
-    from raptor.cli._common import progress
-    from raptor.io import load_sequence, read_boxes
-    from raptor.pipeline import PoseWriter, iter_frames, make_backend, write_tum_files
-
-    sequence = load_sequence(options.sequence)
-    boxes: BoxTable | None
-    if options.boxes is not None:
-        boxes = read_boxes(options.boxes, frames=sequence.frames, classes=sequence.classes)
-    else:
-        boxes = sequence.boxes
-        if boxes is None:
-            raise InputError(
-                "missing boxes.csv (give --boxes FILE to track from another file)",
-                options.sequence / "boxes.csv",
-            )
-    config = backend_config(options)
-    backend = make_backend(sequence, config)
-    out = options.out
-    out.mkdir(parents=True, exist_ok=True)
-    poses_path = out / "poses.csv"
-    frames = iter_frames(backend, sequence.frames, boxes, path=str(options.boxes or sequence.root))
-    with PoseWriter(poses_path) as writer:
-        min_total = 200 if show_progress else 1 << 62
-        for record in progress(frames, len(sequence.frames), "track", min_total):
-            writer.write_frame(record)
-    result = backend.result()
-    tum = write_tum_files(result.poses, out / "tum")
-    print(f"raptor track: {sequence.root}"
-          + (f" (ego poses: {config.ego_poses})" if config.ego_poses else ""))
-    print(result.summary_text())
-    print(f"wrote {poses_path} ({writer.rows} rows) and {len(tum)} TUM file(s) in {out / 'tum'}")
-    if options.evaluate and sequence.gt is not None:
-        from raptor.eval import EvalConfig, evaluate, format_table, write_report
-
-        report = evaluate(
-            sequence, result.poses, EvalConfig(symmetric_classes=dict(options.symmetric))
-        )
-        print()
-        print(format_table(report))
-        write_report(report, out)
-    return 0
+    source: str
+    loop: LoopConfig
+    outputs: Outputs
+    detector: str = "default"
+    camera: Path | None = None
+    objects: Path | None = None
+    image_topic: str | None = None
+    camera_info_topic: str | None = None
+    fps: float | None = None
 
 
 def run(args: argparse.Namespace) -> int:
     mode, why = choose_mode(args.sequence, args.front_end, args.boxes)
     print(f"raptor track: mode {mode} ({why})", flush=True)
     if mode == "boxes":
-        return run_backend(options_from_args(args))
-    return run_images(image_options_from_args(args))
-
-
-# ------------------------------------------------------------------------------ image loop
+        return run_backend(boxes_job(args))
+    return run_images(image_job(args))
 
 
 def choose_mode(spec: Path, front_end: str, boxes: Path | None) -> tuple[str, str]:
@@ -261,172 +177,146 @@ def choose_mode(spec: Path, front_end: str, boxes: Path | None) -> tuple[str, st
     return "images", "the input is not a sequence directory"
 
 
-@dataclasses.dataclass(frozen=True)
-class ImageTrackOptions:
-    """What ``raptor track`` in image mode was asked to do."""
-
-    source: str
-    out: Path
-    camera: Path | None = None
-    objects: Path | None = None
-    image_topic: str | None = None
-    camera_info_topic: str | None = None
-    fps: float | None = None
-    detector: str = "default"
-    tracker: str = "flow"
-    redetect_s: float = 5.0
-    min_score: float = 0.3
-    min_confidence: float | None = None
-    protocol: bool = False
-    classes: tuple[str, ...] | None = None
-    max_per_class: int | None = None
-    ego: str | None = None
-    video: Path | None = None
-    show: bool = False
-    bag_out: Path | None = None
-    backend: TrackOptions | None = None
-    evaluate: bool = True
+# ------------------------------------------------------------------------------ typed configs
 
 
-def image_options_from_args(args: argparse.Namespace) -> ImageTrackOptions:
-    if args.redetect is not None and not args.redetect > 0:
-        raise InputError(f"--redetect must be > 0 seconds, got {args.redetect}")
-    if not 0.0 <= args.min_score <= 1.0:
-        raise InputError(f"--min-score must be in [0, 1], got {args.min_score}")
+def _outputs(args: argparse.Namespace) -> Outputs:
+    from raptor.cli.evaluate import parse_symmetric
+
+    return Outputs(out=args.out, evaluate=not args.no_eval,
+                   symmetric=tuple(parse_symmetric(args.symmetric).items()),
+                   video=args.video, show=args.show, bag_out=args.bag_out)
+
+
+def _backend(args: argparse.Namespace, *, image_loop: bool) -> BackendConfig:
+    """The back-end settings the options ask for (the configs validate the values)."""
+    from raptor.filter import UKFConfig
+    from raptor.pipeline import BackendConfig
+    from raptor.pipeline.ego import resolve_ego_poses
+
+    ukf = UKFConfig(update_near_edge=not image_loop)
+    if args.gate_prob is not None:
+        ukf = dataclasses.replace(ukf, gate_probability=args.gate_prob)
+    base = BackendConfig()
+    return BackendConfig(
+        ukf=ukf,
+        lost_after_s=base.lost_after_s if args.lost_after is None else args.lost_after,
+        use_init=False if args.no_init else None,
+        dynamics=args.dynamics,
+        ego_poses=resolve_ego_poses(args.ego, args.sequence),
+    )
+
+
+def boxes_job(args: argparse.Namespace) -> BoxesJob:
+    """The boxes-mode job of a ``raptor track`` command line."""
+    return BoxesJob(sequence=args.sequence, boxes=args.boxes,
+                    backend=_backend(args, image_loop=False), outputs=_outputs(args))
+
+
+def image_job(args: argparse.Namespace) -> ImageJob:
+    """The image-loop job of a ``raptor track`` command line."""
+    from raptor.frontend.detect.checks import DetectionCheckConfig
+    from raptor.pipeline import LoopConfig
+
+    checks = DetectionCheckConfig()
+    if args.min_confidence is not None:
+        checks = dataclasses.replace(checks, min_score=args.min_confidence)
     classes = None
     if args.classes:
         classes = tuple(c.strip() for c in args.classes.split(",") if c.strip())
-    return ImageTrackOptions(
-        source=str(args.sequence), out=args.out, camera=args.camera, objects=args.objects,
-        image_topic=args.image_topic, camera_info_topic=args.camera_info_topic, fps=args.fps,
-        detector=args.detector, tracker=args.tracker, redetect_s=args.redetect,
-        min_score=args.min_score, min_confidence=args.min_confidence, protocol=args.protocol,
-        classes=classes, max_per_class=args.max_per_class, ego=args.ego, video=args.video,
-        show=args.show, bag_out=args.bag_out, backend=options_from_args(args),
-        evaluate=not args.no_eval,
+    loop = LoopConfig(
+        backend=_backend(args, image_loop=True), tracker=args.tracker, checks=checks,
+        redetect_period_s=args.redetect, tracker_min_score=args.min_score,
+        protocol=args.protocol, classes_of_interest=classes,
+        max_tracks_per_class=args.max_per_class,
+    )
+    return ImageJob(
+        source=str(args.sequence), loop=loop, outputs=_outputs(args), detector=args.detector,
+        camera=args.camera, objects=args.objects, image_topic=args.image_topic,
+        camera_info_topic=args.camera_info_topic, fps=args.fps,
     )
 
 
-def _make_loop_detector(options: ImageTrackOptions, root: Path | None) -> tuple[object, str]:
-    """The detector and a one-line description (the oracle fallback is announced loudly)."""
-    from raptor.frontend.detect import default_model_path, make_detector
-    from raptor.pipeline.oracle import ORACLE_NAME, oracle_detector
-
-    if options.detector == ORACLE_NAME:
-        if root is None:
-            raise InputError("--detector oracle needs a rendered sequence directory")
-        return oracle_detector(root), f"ORACLE (ground-truth boxes from {root}/gt_boxes.csv)"
-    from raptor.frontend.detect import DetectorConfig
-
-    def fallback(why: str) -> tuple[object, str]:
-        assert root is not None
-        banner = "!" * 78
-        print(
-            f"{banner}\n!! {why}:\n!! FALLING BACK TO THE ORACLE DETECTOR (ground-truth boxes "
-            "of gt_boxes.csv).\n!! Detection quality is NOT being measured in this run.\n"
-            f"{banner}", flush=True,
-        )
-        return oracle_detector(root), f"ORACLE fallback ({why})"
-
-    rendered = root is not None and (root / "gt_boxes.csv").is_file()
-    if options.detector in ("default", "auto") and not default_model_path().is_file():
-        if rendered:
-            return fallback(f"the default detector model ({default_model_path()}) is not "
-                            "installed")
-        if options.detector == "auto":
-            raise InputError("--detector auto: the default model is not installed and the "
-                             "input is not a rendered sequence")
-    if options.detector == "auto":
-        from raptor.pipeline.oracle import probe_detector
-
-        det = make_detector("default", DetectorConfig())
-        if not rendered:
-            return det, "default (auto)"
-        assert root is not None
-        probe = probe_detector(det, root)
-        text = (f"finds {probe.found} of {probe.frames} fully visible objects "
-                f"(IoU >= {probe.iou:g})")
-        if probe.frames and probe.recall >= 0.5:
-            return det, f"default model (auto: {text})"
-        return fallback(f"the default detector model {text}")
-    det = make_detector(options.detector, DetectorConfig())
-    return det, f"{options.detector}"
+# ------------------------------------------------------------------------------ boxes mode
 
 
-def run_images(options: ImageTrackOptions, *, show_progress: bool = True) -> int:
-    """The image-loop path of ``raptor track``."""
-    import sys
-
+def run_backend(job: BoxesJob, *, show_progress: bool = True) -> int:
+    """The back-end path of ``raptor track``: load, track (writing poses.csv as it goes), write
+    TUM files, print the summary and the evaluation."""
     from raptor.cli._common import progress
-    from raptor.objects import builtin_classes, load_objects
-    from raptor.pipeline import write_tum_files
-    from raptor.pipeline.loop import (
-        BoxCsvSink,
-        ImageLoop,
-        LoopConfig,
-        LoopSink,
-        OverlaySink,
-        PoseCsvSink,
-    )
+    from raptor.io import load_sequence, read_boxes
+    from raptor.pipeline import PoseWriter, iter_frames, make_backend, write_tum_files
+
+    sequence = load_sequence(job.sequence)
+    boxes: BoxTable | None
+    if job.boxes is not None:
+        boxes = read_boxes(job.boxes, frames=sequence.frames, classes=sequence.classes)
+    else:
+        boxes = sequence.boxes
+        if boxes is None:
+            raise InputError(
+                "missing boxes.csv (give --boxes FILE to track from another file)",
+                job.sequence / "boxes.csv",
+            )
+    backend = make_backend(sequence, job.backend)
+    out = job.outputs.out
+    out.mkdir(parents=True, exist_ok=True)
+    poses_path = out / "poses.csv"
+    frames = iter_frames(backend, sequence.frames, boxes, path=str(job.boxes or sequence.root))
+    with PoseWriter(poses_path) as writer:
+        min_total = 200 if show_progress else 1 << 62
+        for record in progress(frames, len(sequence.frames), "track", min_total):
+            writer.write_frame(record)
+    result = backend.result()
+    tum = write_tum_files(result.poses, out / "tum")
+    ego = job.backend.ego_poses
+    print(f"raptor track: {sequence.root}" + (f" (ego poses: {ego})" if ego else ""))
+    print(result.summary_text())
+    print(f"wrote {poses_path} ({writer.rows} rows) and {len(tum)} TUM file(s) in {out / 'tum'}")
+    _evaluate(sequence, result.poses, job.outputs)
+    return 0
+
+
+def _evaluate(sequence: Sequence | None, poses: PoseTable, outputs: Outputs) -> None:
+    """Print the evaluation table and write metrics.json when the sequence has gt.csv."""
+    if not outputs.evaluate or sequence is None or sequence.gt is None:
+        return
+    from raptor.eval import EvalConfig, evaluate, format_table, write_report
+
+    report = evaluate(sequence, poses, EvalConfig(symmetric_classes=dict(outputs.symmetric)))
+    print()
+    print(format_table(report))
+    written = write_report(report, outputs.out)
+    print(f"wrote {outputs.out / 'metrics.json'} and {len(written)} report file(s)")
+
+
+# ------------------------------------------------------------------------------ image loop
+
+
+def run_images(job: ImageJob, *, show_progress: bool = True) -> int:
+    """The image-loop path of ``raptor track``: open the input, choose the detector, run the
+    loop with its sinks, then write and print the results."""
+    from raptor.cli._common import progress
+    from raptor.pipeline.loop import ImageLoop
     from raptor.pipeline.sources import SequenceSource, open_source
 
     source = open_source(
-        options.source, camera_yaml=options.camera, image_topic=options.image_topic,
-        camera_info_topic=options.camera_info_topic, fps=options.fps,
+        job.source, camera_yaml=job.camera, image_topic=job.image_topic,
+        camera_info_topic=job.camera_info_topic, fps=job.fps,
     )
     seq = source.sequence if isinstance(source, SequenceSource) else None
-    root = seq.root if seq is not None else None
-    if seq is not None:
-        classes = dict(seq.classes)
-        if options.objects is not None:
-            classes.update(load_objects(options.objects))
-    else:
-        classes = load_objects(options.objects) if options.objects else builtin_classes()
+    classes = _classes(seq, job.objects)
     init = seq.init if seq is not None else None
-    if options.protocol and init is None:
+    if job.loop.protocol and init is None:
         raise InputError("--protocol starts from init.csv, which the input does not have")
-    ego: Path | None = None
-    if options.ego == "auto":
-        if root is None or not (root / "camera_poses.txt").is_file():
-            raise InputError("--ego auto needs SEQ/camera_poses.txt")
-        ego = root / "camera_poses.txt"
-    elif options.ego is not None:
-        ego = Path(options.ego)
-    bopts = options.backend or TrackOptions(sequence=Path(options.source), out=options.out)
-    base = LoopConfig()
-    bcfg = backend_config(dataclasses.replace(bopts, ego=None))  # the loop takes ego_poses
-    bcfg = dataclasses.replace(bcfg, ukf=dataclasses.replace(bcfg.ukf, update_near_edge=False))
-    checks = base.checks
-    if options.min_confidence is not None:
-        checks = dataclasses.replace(checks, min_score=options.min_confidence)
-    config = LoopConfig(
-        backend=bcfg, tracker=options.tracker, detector=options.detector, checks=checks,
-        redetect_period_s=options.redetect_s, tracker_min_score=options.min_score,
-        lost_after_s=bcfg.lost_after_s, protocol=options.protocol,
-        classes_of_interest=options.classes, ego_poses=ego,
-        max_tracks_per_class=options.max_per_class,
-    )
-    detector = None
-    det_text = "none (protocol mode)"
-    if not options.protocol:
-        det_root = root
-        if det_root is None and (Path(options.source).parent / "gt_boxes.csv").is_file():
-            det_root = Path(options.source).parent  # the images/ folder of a rendered sequence
-        detector, det_text = _make_loop_detector(options, det_root)
-    loop = ImageLoop(source.camera, classes, config, detector,  # type: ignore[arg-type]
-                     init=init if (options.protocol or bopts.use_init is not False) else None)
-    out = options.out
-    out.mkdir(parents=True, exist_ok=True)
-    sinks: list[LoopSink] = [PoseCsvSink(out / "poses.csv"), BoxCsvSink(out / "boxes.csv")]
-    overlay: OverlaySink | None = None
-    if options.video is not None or options.show:
-        rate = 30.0
-        if seq is not None and len(seq.frames.timestamp) > 1:
-            rate = float(1.0 / max(float(sys.float_info.epsilon),
-                                   float(seq.frames.timestamp[1] - seq.frames.timestamp[0])))
-        overlay = OverlaySink(source.camera, classes, options.video, fps=rate, show=options.show)
-        sinks.append(overlay)
-    print(f"input: {source.description}; detector: {det_text}; tracker: {options.tracker}"
+    detector, det_text = None, "none (protocol mode)"
+    if not job.loop.protocol:
+        detector, det_text = _detector(job, seq)
+    use_init = job.loop.protocol or job.loop.backend.use_init is not False
+    loop = ImageLoop(source.camera, classes, job.loop, detector, init=init if use_init else None)
+    sinks, overlay = _sinks(job.outputs, source.camera, classes, seq)
+    ego = job.loop.backend.ego_poses
+    print(f"input: {source.description}; detector: {det_text}; tracker: {job.loop.tracker}"
           + (f"; ego poses: {ego}" if ego else ""), flush=True)
     total = source.length
     min_total = 100 if show_progress else 1 << 62
@@ -435,28 +325,76 @@ def run_images(options: ImageTrackOptions, *, show_progress: bool = True) -> int
                           progress=lambda frames: progress(frames, total, "track", min_total))
     finally:
         source.close()
+    _report_images(job.outputs, result, loop, overlay)
+    _evaluate(seq, result.poses, job.outputs)
+    return 0
+
+
+def _classes(seq: Sequence | None, objects: Path | None) -> dict[str, ObjectClass]:
+    """The object library: the sequence's objects.yaml (updated by ``--objects``), else
+    ``--objects`` or the built-in classes."""
+    from raptor.objects import builtin_classes, load_objects
+
+    if seq is not None:
+        classes = dict(seq.classes)
+        if objects is not None:
+            classes.update(load_objects(objects))
+        return classes
+    return dict(load_objects(objects)) if objects else dict(builtin_classes())
+
+
+def _detector(job: ImageJob, seq: Sequence | None) -> tuple[Detector, str]:
+    """The loop's detector (:func:`~raptor.pipeline.detector_choice.choose_detector`); an
+    oracle standing in for the requested model is announced in a banner."""
+    from raptor.pipeline.detector_choice import choose_detector, rendered_root
+
+    choice = choose_detector(job.detector, rendered_root(job.source,
+                                                         None if seq is None else seq.root))
+    if choice.fallback is not None:
+        banner = "!" * 78
+        print(f"{banner}\n!! {choice.fallback}:\n!! FALLING BACK TO THE ORACLE DETECTOR "
+              "(ground-truth boxes of gt_boxes.csv).\n!! Detection quality is NOT being "
+              f"measured in this run.\n{banner}", flush=True)
+    return choice.detector, choice.description
+
+
+def _sinks(outputs: Outputs, camera: Camera, classes: dict[str, ObjectClass],
+           seq: Sequence | None) -> tuple[list[LoopSink], OverlaySink | None]:
+    """poses.csv and boxes.csv sinks, and the overlay (video and / or window) when asked."""
+    from raptor.pipeline.sinks import BoxCsvSink, OverlaySink, PoseCsvSink
+
+    out = outputs.out
+    out.mkdir(parents=True, exist_ok=True)
+    sinks: list[LoopSink] = [PoseCsvSink(out / "poses.csv"), BoxCsvSink(out / "boxes.csv")]
+    if outputs.video is None and not outputs.show:
+        return sinks, None
+    rate = 30.0
+    if seq is not None and len(seq.frames.timestamp) > 1:
+        rate = float(1.0 / max(float(sys.float_info.epsilon),
+                               float(seq.frames.timestamp[1] - seq.frames.timestamp[0])))
+    overlay = OverlaySink(camera, classes, outputs.video, fps=rate, show=outputs.show)
+    sinks.append(overlay)
+    return sinks, overlay
+
+
+def _report_images(outputs: Outputs, result: LoopResult, loop: ImageLoop,
+                   overlay: OverlaySink | None) -> None:
+    """Write tum/ (and the bag), then print the summary and the per-stage timing."""
+    from raptor.pipeline import write_tum_files
+
+    out = outputs.out
     tum = write_tum_files(result.poses, out / "tum")
     print(result.summary.text())
     print(f"wrote {out / 'poses.csv'}, {out / 'boxes.csv'} and {len(tum)} TUM file(s) in "
           f"{out / 'tum'}")
     if overlay is not None and overlay.path is not None:
         print(f"wrote the overlay video {overlay.path}")
-    if options.bag_out is not None:
+    if outputs.bag_out is not None:
         from raptor.pipeline.rosbag import write_pose_bag
 
-        topics = write_pose_bag(options.bag_out, result.poses)
-        print(f"wrote {options.bag_out} ({', '.join(topics.values()) or 'no poses'})")
+        topics = write_pose_bag(outputs.bag_out, result.poses)
+        print(f"wrote {outputs.bag_out} ({', '.join(topics.values()) or 'no poses'})")
     print()
     print("time per stage:")
     print(loop.timer.format_breakdown(result.summary.frames, result.wall_s))
     print(f"frame rate: {result.frame_rate:.1f} frames/s end to end")
-    if options.evaluate and seq is not None and seq.gt is not None:
-        from raptor.eval import EvalConfig, evaluate, format_table, write_report
-
-        symmetric = dict(bopts.symmetric)
-        report = evaluate(seq, result.poses, EvalConfig(symmetric_classes=symmetric))
-        print()
-        print(format_table(report))
-        written = write_report(report, out)
-        print(f"wrote {out / 'metrics.json'} and {len(written)} report file(s)")
-    return 0

@@ -1,5 +1,7 @@
 """Runners that turn measurements into poses.
 
+* :class:`ObjectTrack` (:mod:`raptor.pipeline.track`): one object's filter and its life cycle,
+  shared by both runners; :class:`BackendConfig` / :class:`LoopConfig` (:mod:`.config`).
 * :func:`track_boxes` / :class:`BoxBackend`: the boxes-only back-end (one UKF per object).
 * :class:`PoseWriter`, :func:`write_tum_files`: incremental poses.csv and TUM trajectories.
 * :class:`ImageLoop` / :class:`LoopConfig`: the whole image loop (detect, track, gate, re-detect);
@@ -12,19 +14,10 @@
 from typing import Any
 
 from raptor.pipeline.backend import (
-    OUTCOME_IGNORED,
-    OUTCOME_INITIALISED,
-    OUTCOME_REINITIALISED,
-    OUTCOME_SOFTENED,
-    STATUS_LOST,
-    STATUS_PREDICTED,
-    STATUS_TRACKING,
-    BackendConfig,
     BoxBackend,
     FrameRecord,
     GateLog,
     Measurement,
-    ObjectEstimate,
     TrackingResult,
     TrackingSummary,
     TrackingTiming,
@@ -33,23 +26,29 @@ from raptor.pipeline.backend import (
     make_backend,
     track_boxes,
 )
-from raptor.pipeline.loop import (
-    SOURCE_DETECTOR,
-    SOURCE_TRACKER,
-    BoxCsvSink,
-    ImageLoop,
+from raptor.pipeline.config import (
+    AssociationConfig,
+    BackendConfig,
+    CameraNoise,
     LoopConfig,
+    MirrorTest,
+    UprightPrior,
+)
+from raptor.pipeline.ego import load_ego_trajectory, resolve_ego_poses
+from raptor.pipeline.loop import (
+    ImageLoop,
     LoopFrameResult,
     LoopMeasurement,
     LoopResult,
     LoopSink,
     LoopSummary,
-    OverlaySink,
-    PoseCsvSink,
+    Mode,
+    Source,
     TrackEvent,
 )
 from raptor.pipeline.oracle import OracleDetector, oracle_detector
 from raptor.pipeline.overlay import OverlayItem, OverlayVideoWriter, draw_overlay, show
+from raptor.pipeline.sinks import BoxCsvSink, OverlaySink, PoseCsvSink
 from raptor.pipeline.sources import (
     CameraSource,
     FolderSource,
@@ -61,6 +60,7 @@ from raptor.pipeline.sources import (
     open_source,
 )
 from raptor.pipeline.timing import StageStats, StageTimer
+from raptor.pipeline.track import FilterSetup, ObjectEstimate, ObjectTrack, Outcome, Status
 from raptor.pipeline.writers import POSE_COLUMNS, STD_COLUMNS, PoseWriter, write_tum_files
 
 _LAZY_ROS = ("BagSource", "write_image_bag", "write_pose_bag", "list_topics")
@@ -76,22 +76,16 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = [
-    "OUTCOME_IGNORED",
-    "OUTCOME_INITIALISED",
-    "OUTCOME_REINITIALISED",
-    "OUTCOME_SOFTENED",
     "POSE_COLUMNS",
-    "SOURCE_DETECTOR",
-    "SOURCE_TRACKER",
-    "STATUS_LOST",
-    "STATUS_PREDICTED",
-    "STATUS_TRACKING",
     "STD_COLUMNS",
+    "AssociationConfig",
     "BackendConfig",
     "BagSource",
     "BoxBackend",
     "BoxCsvSink",
+    "CameraNoise",
     "CameraSource",
+    "FilterSetup",
     "FolderSource",
     "Frame",
     "FrameRecord",
@@ -105,8 +99,12 @@ __all__ = [
     "LoopSink",
     "LoopSummary",
     "Measurement",
+    "MirrorTest",
+    "Mode",
     "ObjectEstimate",
+    "ObjectTrack",
     "OracleDetector",
+    "Outcome",
     "OverlayItem",
     "OverlaySink",
     "OverlayVideoWriter",
@@ -114,20 +112,25 @@ __all__ = [
     "PoseWriter",
     "SequenceSource",
     "SkippedFrame",
+    "Source",
     "StageStats",
     "StageTimer",
+    "Status",
     "TrackEvent",
     "TrackingResult",
     "TrackingSummary",
     "TrackingTiming",
+    "UprightPrior",
     "VideoSource",
     "draw_overlay",
     "group_boxes",
     "iter_frames",
     "list_topics",
+    "load_ego_trajectory",
     "make_backend",
     "open_source",
     "oracle_detector",
+    "resolve_ego_poses",
     "show",
     "track_boxes",
     "write_image_bag",
