@@ -2,11 +2,12 @@
 medians per variant (the tuning tool behind the loop figures in docs/PIPELINE.md).
 
     .venv/bin/python benchmarks/ab_loop.py --scenario drone --detector oracle --seeds 0:10 \\
-        --variant base= --variant nomirror=backend.mirror_window_s=0.0 \\
-        --variant skip=partial_boxes=skip
+        --variant base= --variant nomirror=backend.mirror.window_s=0.0 \\
+        --variant redetect2=redetect_period_s=2.0
 
 A variant is ``NAME=`` (the defaults) or ``NAME=FIELD=VALUE[,FIELD=VALUE...]`` where FIELD is a
-:class:`raptor.pipeline.loop.LoopConfig` field, ``backend.<BackendConfig field>`` or
+:class:`raptor.pipeline.LoopConfig` field, ``backend.<BackendConfig field>`` (nested groups
+with dots: ``backend.mirror.window_s``) or
 ``tracker.<tracker option>`` (an entry of ``LoopConfig.tracker_config``) and VALUE a Python
 literal (a bare word is a string). Tune on seeds 0.. only: 1000.. are the held-out
 seeds of ``bench_loop.py``. Sequences are rendered once into ``--cache``.
@@ -32,6 +33,17 @@ def _value(text: str) -> Any:
         return ast.literal_eval(text)
     except (ValueError, SyntaxError):
         return text
+
+
+def replace_path(config: Any, overrides: dict[str, Any]) -> Any:
+    """``config`` with ``overrides`` applied; a dotted key replaces a field of a nested
+    dataclass (``mirror.window_s``)."""
+    for key, value in overrides.items():
+        head, _, rest = key.partition(".")
+        if rest:
+            value = replace_path(getattr(config, head), {rest: value})
+        config = dataclasses.replace(config, **{head: value})
+    return config
 
 
 def parse_variant(spec: str) -> tuple[str, dict[str, Any], dict[str, Any]]:
@@ -70,7 +82,7 @@ def main() -> None:
             def config(root: Path, scenario: str, _l: dict[str, Any] = loop_kw,
                        _b: dict[str, Any] = backend_kw, **kw: Any) -> Any:
                 c = base_config(root, scenario, **kw, **_l)
-                return dataclasses.replace(c, backend=dataclasses.replace(c.backend, **_b))
+                return dataclasses.replace(c, backend=replace_path(c.backend, _b))
 
             bench_loop._config = config  # type: ignore[assignment]
             try:

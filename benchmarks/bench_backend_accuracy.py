@@ -60,7 +60,7 @@ from raptor.eval import (
 from raptor.geometry import matrix_from_quat, quat_conjugate, quat_multiply, quat_to_rotvec
 from raptor.io import PoseTable, Sequence, load_sequence
 from raptor.objects import ObjectClass
-from raptor.pipeline import BackendConfig, TrackingResult, track_boxes
+from raptor.pipeline import BackendConfig, TrackingResult, UprightPrior, track_boxes
 from raptor.sim import TABLETOP_CLASSES, SimConfig, write_simulated_sequence
 
 TRACKERS = ("raptor", "raptor-no-ego", "raptor-first-box", "single-frame", "filterpy")
@@ -226,7 +226,7 @@ def run_one(
     step = np.array([res.timing.step_median_s])
     results["raptor"] = (res.poses, step)
     # without camera poses: apparent motion only; the drone's camera is level (upright prior)
-    cfg_ne = replace(cfg, ego_poses=None, level_camera=scenario == "drone")
+    cfg_ne = replace(cfg, ego_poses=None, upright=UprightPrior(level_camera=scenario == "drone"))
     res_ne = track_boxes(seq, config=cfg_ne)
     results["raptor-no-ego"] = (res_ne.poses, np.array([res_ne.timing.step_median_s]))
     # with ego poses, but started from the first box instead of init.csv

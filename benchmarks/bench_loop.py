@@ -68,10 +68,10 @@ def _detector(root: Path, kind: str) -> tuple[Any, str]:
 def _config(root: Path, scenario: str, **kw: Any) -> Any:
     from raptor.pipeline.loop import LoopConfig
 
-    backend = LoopConfig().backend
+    backend = dataclasses.replace(LoopConfig().backend, ego_poses=root / "camera_poses.txt")
     if scenario == "tabletop":
         backend = dataclasses.replace(backend, dynamics="static")
-    return LoopConfig(backend=backend, ego_poses=root / "camera_poses.txt", **kw)
+    return LoopConfig(backend=backend, **kw)
 
 
 def _run(root: Path, scenario: str, kind: str) -> dict[str, Any]:

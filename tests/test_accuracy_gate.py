@@ -27,7 +27,7 @@ import pytest
 
 from raptor.eval import EvalConfig, evaluate
 from raptor.io import load_sequence
-from raptor.pipeline import BackendConfig, track_boxes
+from raptor.pipeline import BackendConfig, UprightPrior, track_boxes
 from raptor.sim import SimConfig, write_simulated_sequence
 
 CASES = [
@@ -55,7 +55,7 @@ def test_accuracy_gate(
     seq = load_sequence(seq_dir)
     config = BackendConfig(
         ego_poses=seq_dir / "camera_poses.txt" if ego else None,
-        level_camera=scenario == "drone",
+        upright=UprightPrior(level_camera=scenario == "drone"),
     )
     result = track_boxes(seq, config=config)
     report = evaluate(seq, result.poses, EvalConfig(symmetric_classes={"quadrotor": "z"}))

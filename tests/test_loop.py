@@ -16,16 +16,10 @@ from raptor.filter import PoseUKF
 from raptor.frontend.detect import Detection
 from raptor.geometry import matrix_from_quat, quat_from_rotvec
 from raptor.io import read_gt_boxes, read_poses
-from raptor.pipeline.backend import BackendConfig, reported_state
-from raptor.pipeline.loop import (
-    BoxCsvSink,
-    ImageLoop,
-    LoopConfig,
-    LoopFrameResult,
-    PoseCsvSink,
-    _Track,
-    measured_box_in_view,
-)
+from raptor.pipeline.config import BackendConfig, LoopConfig, MirrorTest, UprightPrior
+from raptor.pipeline.loop import ImageLoop, LoopFrameResult
+from raptor.pipeline.sinks import BoxCsvSink, PoseCsvSink
+from raptor.pipeline.track import FilterSetup, ObjectTrack, measured_box_in_view, reported_state
 from raptor.pipeline.oracle import OracleDetector, oracle_detector
 from raptor.pipeline.sources import FolderSource, Frame, SequenceSource, VideoSource
 
@@ -104,11 +98,9 @@ def test_ego_motion_is_the_filters_transform_frame() -> None:
     p0 = np.array([1.0, 2.0, 0.5])
     R1 = matrix_from_quat(quat_from_rotvec(np.array([0.35, 0.0, -0.1])))
     p1 = np.array([1.05, 1.98, 0.52])
-    cfg = LoopConfig(backend=BackendConfig(upright_std=float("inf")))
-    loop = ImageLoop(cam, {"mug": obj}, cfg, None)  # type: ignore[arg-type]
-    tr = _Track(0, obj, ukf, None, 0.0, 0.0, cam=(R0, p0))
-    loop._cam_now = (R1, p1)
-    loop._predict(tr, 0.0)  # dt = 0: only the frame change
+    setup = FilterSetup(cam, BackendConfig(upright=UprightPrior(std=float("inf"))), None)  # type: ignore[arg-type]
+    tr = ObjectTrack(0, obj, setup, ukf, 0.0, 0.0, cam=(R0, p0))
+    tr.predict(0.0, (R1, p1))  # dt = 0: only the frame change
     R, t = R1.T @ R0, R1.T @ (p0 - p1)
     np.testing.assert_allclose(ukf.position, R @ ref.position + t, atol=1e-12)
     np.testing.assert_allclose(ukf.velocity, R @ ref.velocity, atol=1e-12)
@@ -140,12 +132,15 @@ def test_measured_box_in_view_is_the_edge_z_test_on_the_measured_box() -> None:
 def test_truncated_box_rule_uncertain_prediction_complete_box_updates() -> None:
     """An uncertain filter's predicted box reaches the border (near_edge) with the object in
     the middle: a complete measured box updates it; a box cut by the border does not."""
-    from raptor.filter import GateStatus
+    from raptor.filter import GateResult, GateStatus
     from raptor.objects import builtin_classes
 
     cam = _cam320()
     obj = builtin_classes()["mug"]
-    loop = ImageLoop(cam, {"mug": obj}, LoopConfig(), None)  # type: ignore[arg-type]
+    setup = FilterSetup(cam, LoopConfig().backend, None, truncation_test=True)  # type: ignore[arg-type]
+
+    def gated_update(f: PoseUKF, box: np.ndarray) -> GateResult:
+        return ObjectTrack(0, obj, setup, f, 0.0, 0.0).update(box)
 
     def uncertain() -> PoseUKF:
         P = np.diag([0.2**2, 0.2**2, 0.1**2] + [0.01] * 3 + [0.05**2] * 3 + [0.01] * 3)
@@ -155,7 +150,7 @@ def test_truncated_box_rule_uncertain_prediction_complete_box_updates() -> None:
     z_hat = f.predict_measurement().z_hat.copy()
     assert f.gate(z_hat).status is GateStatus.NEAR_EDGE  # the wide S reaches the border
     assert measured_box_in_view(z_hat, np.asarray(obj.noise.meas_std), cam, 2.33)  # type: ignore[arg-type]
-    g = loop._gated_update(f, z_hat)
+    g = gated_update(f, z_hat)
     assert g.status is GateStatus.NEAR_EDGE and g.updated
     assert np.trace(f.covariance[:3, :3]) < np.trace(uncertain().covariance[:3, :3])
     # the same filter with a box clipped at the right border: held back
@@ -167,11 +162,11 @@ def test_truncated_box_rule_uncertain_prediction_complete_box_updates() -> None:
     g2 = f2.gate(cut)
     if g2.status is GateStatus.NEAR_EDGE:
         before = f2.covariance.copy()
-        g2 = loop._gated_update(f2, cut)
+        g2 = gated_update(f2, cut)
         assert not g2.updated
         np.testing.assert_array_equal(f2.covariance, before)
     else:  # outside the chi-square gate: not used either
-        assert not loop._gated_update(f2, cut).updated
+        assert not gated_update(f2, cut).updated
 
 
 def test_oracle_detector_needs_a_frame_and_returns_visible_boxes(drone_seq: Path) -> None:
@@ -384,7 +379,7 @@ def test_sinks_leave_readable_files_when_killed_half_way(drone_seq: Path, tmp_pa
     poses = read_poses(tmp_path / "poses.csv")
     assert poses.frame.tolist() == list(range(10))
     lines = (tmp_path / "boxes.csv").read_text().splitlines()
-    assert lines[0].endswith(",source,outcome,partial") and len(lines) == 11
+    assert lines[0].endswith(",source,outcome") and len(lines) == 11
     assert lines[1].split(",")[10] == "detector"
 
 
@@ -502,13 +497,14 @@ def test_loop_runs_the_twin_lean_test_and_reports_the_mixture(drone_seq: Path) -
     seq = src.sequence
 
     def run(window: float) -> tuple[list[bool], int]:
-        backend = BackendConfig(mirror_window_s=window)
-        cfg = LoopConfig(backend=backend, ego_poses=drone_seq / "camera_poses.txt")
+        backend = BackendConfig(mirror=MirrorTest(window_s=window),
+                                ego_poses=drone_seq / "camera_poses.txt")
+        cfg = LoopConfig(backend=backend)
         loop = ImageLoop(seq.camera, seq.classes, cfg, oracle_detector(drone_seq))
         twins, checked = [], 0
         for frame in src:
             r = loop.step(frame)
-            tr = loop._tracks.get(0)
+            tr = loop.object_tracks.get(0)
             running = tr is not None and tr.ukf is not None and tr.mirror.twin is not None
             twins.append(running)
             if tr is not None and tr.ukf is not None:

@@ -16,17 +16,17 @@ from raptor.filter.manifold import boxminus
 from raptor.geometry import min_area_rect, transform_points
 from raptor.io import Sequence, load_sequence, read_poses, read_tum
 from raptor.pipeline import (
-    OUTCOME_INITIALISED,
-    OUTCOME_REINITIALISED,
     POSE_COLUMNS,
     STD_COLUMNS,
     BackendConfig,
+    MirrorTest,
+    Outcome,
     PoseWriter,
     iter_frames,
     make_backend,
     track_boxes,
 )
-from raptor.pipeline.backend import reported_state
+from raptor.pipeline.track import reported_state
 from raptor.sim import BoxNoise, SimConfig, write_simulated_sequence
 
 
@@ -82,7 +82,7 @@ def test_two_objects_one_appearing_late(tabletop2: Sequence) -> None:
     assert res.summary.objects == 2
     assert res.summary.initialised == 1  # object 1
     g = res.gate
-    assert g.outcome[(g.object_id == 1)][0] == OUTCOME_INITIALISED
+    assert g.outcome[(g.object_id == 1)][0] == Outcome.INITIALISED
     # both objects are tracked to a sensible accuracy (late one from a single box start)
     for oid in (0, 1):
         t_med, _ = _errors(seq, p.take(p.object_id == oid))
@@ -117,7 +117,7 @@ def test_gap_of_two_seconds_goes_lost_and_recovers(tabletop1: Sequence) -> None:
     # the first box after the gap re-initialises it, and it is tracked again
     after = int(gap_frames.max()) + 1
     g = res.gate
-    assert g.outcome[(g.frame == after) & (g.object_id == 0)][0] == OUTCOME_REINITIALISED
+    assert g.outcome[(g.frame == after) & (g.object_id == 0)][0] == Outcome.REINITIALISED
     assert st[after] == "tracking"
     later = seq.frames.frame[ts > 5.0]
     t_med, _ = _errors(seq, p, later)
@@ -330,11 +330,12 @@ def drone_ego(tmp_path_factory: pytest.TempPathFactory) -> Sequence:
 def _drone_run(seq: Sequence, **kw: object) -> tuple[list[int], list[bool], object]:
     """Step the drone sequence with ego poses; per frame: the track's flip count and whether a
     twin hypothesis is running."""
-    cfg = BackendConfig(ego_poses=seq.root / "camera_poses.txt", **kw)  # type: ignore[arg-type]
+    cfg = BackendConfig(ego_poses=seq.root / "camera_poses.txt",
+                        mirror=MirrorTest(**kw))  # type: ignore[arg-type]
     backend = make_backend(seq, cfg)
     flips, twins = [], []
     for _ in iter_frames(backend, seq.frames, seq.boxes):
-        tr = backend._tracks.get(0)
+        tr = backend.tracks.get(0)
         flips.append(0 if tr is None else tr.mirror.flips)
         twins.append(tr is not None and tr.mirror.twin is not None)
     return flips, twins, backend.result()
@@ -343,8 +344,8 @@ def _drone_run(seq: Sequence, **kw: object) -> tuple[list[int], list[bool], obje
 def test_mirror_twin_only_runs_when_distinct(drone_ego: Sequence) -> None:
     # with an unreachable minimum separation no twin is ever started (and the run equals the
     # one with the test disabled); with the default one twins run for part of the sequence
-    _, twins_never, res_never = _drone_run(drone_ego, mirror_min_separation=4.0)
-    _, _, res_off = _drone_run(drone_ego, mirror_window_s=0.0)
+    _, twins_never, res_never = _drone_run(drone_ego, min_separation=4.0)
+    _, _, res_off = _drone_run(drone_ego, window_s=0.0)
     assert not any(twins_never)
     np.testing.assert_allclose(res_never.poses.position, res_off.poses.position)  # type: ignore[attr-defined]
     _, twins, _ = _drone_run(drone_ego)
@@ -358,7 +359,7 @@ def test_reported_covariance_covers_the_mirrored_lean(drone_ego: Sequence) -> No
     backend = make_backend(drone_ego, cfg)
     checked = 0
     for rec in iter_frames(backend, drone_ego.frames, drone_ego.boxes):
-        tr = backend._tracks.get(0)
+        tr = backend.tracks.get(0)
         if tr is None or tr.ukf is None:
             continue
         x, P = reported_state(tr.ukf, tr.mirror)
@@ -423,13 +424,12 @@ def test_init_csv_stated_uncertainty_sets_the_starting_covariance(tmp_path: Path
     np.testing.assert_array_equal(seq.init.rotation_std, 0.0)
     cfg = BackendConfig(record_covariance=True, ego_poses=seq.root / "camera_poses.txt")
     backend = make_backend(seq, cfg)
-    pos_std, rot_std = backend.init_pose_std(seq.init, 0)
+    pos_std, rot_std = backend.setup.init_pose_std(seq.init, 0)
     assert pos_std is not None and rot_std is not None
     np.testing.assert_allclose(pos_std, 0.02 / math.sqrt(3.0))
     np.testing.assert_allclose(rot_std, cfg.init_min_rot_std)
     obj = seq.classes["mug"]
-    P = backend._from_pose(obj, seq.init.position[0], seq.init.quat_xyzw[0], pos_std,
-                           rot_std).covariance
+    P = backend.setup.from_init(obj, seq.init, 0).covariance
     np.testing.assert_allclose(np.sqrt(np.diag(P)[0:3]), 0.02 / math.sqrt(3.0))
     np.testing.assert_allclose(np.sqrt(np.diag(P)[6:9]), 0.01)
 
@@ -457,11 +457,12 @@ def test_mirror_twin_starts_with_more_velocity_uncertainty_along_the_line_of_sig
     # touched by the reflection) plus mirror_twin_vel_std^2 on the velocity along the line of
     # sight, and nothing else
     for sv in (1.0, 0.0):
-        cfg = BackendConfig(ego_poses=drone_ego.root / "camera_poses.txt", mirror_twin_vel_std=sv)
+        cfg = BackendConfig(ego_poses=drone_ego.root / "camera_poses.txt",
+                            mirror=MirrorTest(twin_vel_std=sv))
         backend = make_backend(drone_ego, cfg)
         started = 0
         for rec in iter_frames(backend, drone_ego.frames, drone_ego.boxes):
-            tr = backend._tracks.get(0)
+            tr = backend.tracks.get(0)
             if tr is None or tr.ukf is None or tr.mirror.twin is None:
                 continue
             if tr.mirror.t_twin != rec.timestamp:
@@ -472,8 +473,8 @@ def test_mirror_twin_starts_with_more_velocity_uncertainty_along_the_line_of_sig
             np.testing.assert_allclose(Pv_twin - Pv, sv * sv * np.outer(los, los), atol=1e-12)
             np.testing.assert_allclose(tr.mirror.twin.state[3:6], tr.ukf.state[3:6])
         assert started >= 2
-    with pytest.raises(InputError, match="mirror_twin_vel_std"):
-        BackendConfig(mirror_twin_vel_std=-1.0)
+    with pytest.raises(InputError, match="twin_vel_std"):
+        MirrorTest(twin_vel_std=-1.0)
 
 
 def test_mirror_window_stays_open_while_the_object_coasts(drone_ego: Sequence) -> None:
@@ -487,19 +488,19 @@ def test_mirror_window_stays_open_while_the_object_coasts(drone_ego: Sequence) -
     backend = make_backend(drone_ego, cfg)
     start = None
     for rec in iter_frames(backend, drone_ego.frames, drone_ego.boxes):
-        tr = backend._tracks.get(0)
+        tr = backend.tracks.get(0)
         if (rec.frame > 20 and tr is not None and tr.mirror.twin is not None
                 and tr.mirror.t_twin < rec.timestamp and rec.frame + 40 < len(timestamps)):
             start = rec.frame
             break
     assert start is not None
     gap = [f for f in timestamps if start < f and timestamps[f] - timestamps[start] <= 1.0]
-    assert timestamps[gap[-1]] - timestamps[start] > cfg.mirror_window_s
+    assert timestamps[gap[-1]] - timestamps[start] > cfg.mirror.window_s
     keep = ~np.isin(drone_ego.boxes.frame, gap)
     backend = make_backend(drone_ego, cfg)
     seen: list[tuple[int, float, int, float]] = []
     for rec in iter_frames(backend, drone_ego.frames, drone_ego.boxes.take(np.flatnonzero(keep))):
-        tr = backend._tracks[0]
+        tr = backend.tracks[0]
         if rec.frame >= start and tr.mirror.twin is not None:
             _, P = reported_state(tr.ukf, tr.mirror)
             spread = float(np.trace(P[:3, :3]))
