@@ -173,6 +173,24 @@ class EulerUKF:
         return np.asarray(Rotation.from_euler("xyz", self.ukf.x[6:9]).as_quat())
 
 
+def _start_from_init(sequence: Sequence, init_rows: dict[int, int],
+                     filters: dict[int, EulerUKF | None], frame: int,
+                     config: FilterpyConfig) -> list[int]:
+    """Start a filter for each object whose init.csv frame has come; returns their ids."""
+    started: list[int] = []
+    if sequence.init is None:
+        return started
+    for oid, i in init_rows.items():
+        if oid not in filters and int(sequence.init.frame[i]) <= frame:
+            obj = sequence.classes[str(sequence.init.class_name[i])]
+            filters[oid] = EulerUKF(
+                obj, sequence.camera, sequence.init.position[i], sequence.init.quat_xyzw[i],
+                config,
+            )
+            started.append(oid)
+    return started
+
+
 def track_filterpy(
     sequence: Sequence,
     boxes: BoxTable | None = None,
@@ -198,14 +216,8 @@ def track_filterpy(
     cam = sequence.camera
     for f, t in zip(sequence.frames.frame.tolist(), sequence.frames.timestamp.tolist(),
                     strict=True):
-        if sequence.init is not None:
-            for oid, i in init_rows.items():
-                if oid not in filters and int(sequence.init.frame[i]) <= f:
-                    obj = sequence.classes[str(sequence.init.class_name[i])]
-                    filters[oid] = EulerUKF(
-                        obj, cam, sequence.init.position[i], sequence.init.quat_xyzw[i], config
-                    )
-                    t_filter[oid] = t_seen[oid] = t
+        for oid in _start_from_init(sequence, init_rows, filters, f, config):
+            t_filter[oid] = t_seen[oid] = t
         meas = {}
         if boxes is not None:
             for i in by_frame.get(int(f), []):

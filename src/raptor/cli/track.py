@@ -67,6 +67,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="evaluation only: treat CLASS as symmetric about AXIS (see raptor evaluate)",
     )
     parser.add_argument("--no-eval", action="store_true", help="do not evaluate against gt.csv")
+    _add_image_args(parser)
+    parser.set_defaults(run=run)
+
+
+def _add_image_args(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group(
         "image loop (SEQ with images/ and no boxes.csv, or --front-end images; SEQ may also be "
         "an image folder, a video file, a camera index or a ROS 1/2 bag)"
@@ -111,7 +116,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument("--show", action="store_true", help="show the overlay in a window")
     g.add_argument("--bag-out", type=Path, default=None, metavar="BAG",
                    help="also write the poses as a bag (PoseWithCovarianceStamped per object)")
-    parser.set_defaults(run=run)
 
 
 @dataclasses.dataclass(frozen=True)
