@@ -14,7 +14,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from raptor.frontend.track.flow import FlowTracker, FlowTrackerConfig
+from raptor.frontend.track.flow import FlowTracker, FlowTrackerConfig, LimitsConfig
 from raptor.frontend.track.silhouette import SilhouetteConfig
 from raptor.geometry import box_residual, canonical_box
 
@@ -141,7 +141,8 @@ def test_a_side_does_not_jump_into_a_same_coloured_neighbour() -> None:
         res = _run(FlowTracker(cfg), frames)
         return float(res[1, 2])  # the width error on the first frame with the pillar
 
-    off = first_jump(FlowTrackerConfig(max_side_growth=0.0, max_side_growth_px=0.0))
+    off = first_jump(FlowTrackerConfig(
+        limits=LimitsConfig(max_side_growth=0.0, max_side_growth_px=0.0)))
     on = first_jump(FlowTrackerConfig())
     assert off > 4.0, off  # the silhouette took in the pillar up to the search margin
     assert on <= 1.5 + 0.04 * 40 + 0.6, on  # one side may grow by the limit at most

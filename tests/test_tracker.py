@@ -258,7 +258,7 @@ def test_flow_follows_fast_motion_with_motion_prior() -> None:
     iou = run({})
     assert np.median(iou) > 0.8 and iou[-3:].min() > 0.7
     # without the motion prior (and the whole-image search) the flow loses it at 30 px/frame
-    iou_off = run({"motion_prior": False, "global_search": False})
+    iou_off = run({"flow": {"motion_prior": False}, "search": {"global_search": False}})
     assert iou_off[-3:].max() < 0.5
 
 
@@ -271,7 +271,7 @@ def test_flow_reacquires_after_reentering_elsewhere() -> None:
     seen = list(range(20, len(frames)))
     iou = rotated_iou(boxes[seen], np.array([gts[i] for i in seen]))
     assert iou.min() > 0.7 and scores[seen].min() > 0.3   # found again far from where it left
-    tr3 = make_tracker("flow", {"global_search": False})
+    tr3 = make_tracker("flow", {"search": {"global_search": False}})
     boxes3, _ = run_tracker(tr3, frames, gts[0])
     assert rotated_iou(boxes3[seen], np.array([gts[i] for i in seen])).max() < 0.5
 
@@ -307,3 +307,78 @@ def test_colour_model_similarity_and_ring_share() -> None:
     wall[66:154, 62:179] = (90, 90, 95)   # the box shows part of a wall that goes on around it
     m_wall = ColourModel.from_image(wall, gt[0], SilhouetteConfig())
     assert ring_foreground_share(wall, gt[0], m_wall) > 0.2   # FlowTrackerConfig default
+
+
+def test_flow_options_are_nested_groups_with_clear_errors() -> None:
+    from raptor.frontend.track.flow import FlowConfig, FlowTracker, FlowTrackerConfig
+
+    tr = make_tracker("flow", {"flow": {"win": 21}, "limits": {"max_side_growth": 0.0},
+                               "silhouette": {"core_threshold": 0.8}})
+    assert isinstance(tr, FlowTracker)
+    cfg = tr.config
+    assert cfg.flow.win == 21 and cfg.flow.max_features == 40      # the rest keep defaults
+    assert cfg.limits.max_side_growth == 0.0 and cfg.limits.max_side_growth_px == 1.5
+    assert cfg.silhouette.core_threshold == 0.8
+    assert FlowTrackerConfig.from_mapping({"flow": FlowConfig(side=64)}).flow.side == 64
+    assert FlowTrackerConfig.from_mapping({}) == FlowTrackerConfig()
+    with pytest.raises(InputError, match=r"unknown flow tracker options: flow\.bogus"):
+        make_tracker("flow", {"flow": {"bogus": 1}})
+    with pytest.raises(InputError, match="unknown flow tracker options: max_side_growth"):
+        make_tracker("flow", {"max_side_growth": 0.0})          # a group's option, not top level
+    with pytest.raises(InputError, match=r"bad flow tracker options \(flow\): win"):
+        make_tracker("flow", {"flow": {"win": 1}})
+    with pytest.raises(InputError, match="search must be a mapping"):
+        make_tracker("flow", {"search": 3})
+    with pytest.raises(InputError, match=r"silhouette\): bins_log2"):
+        make_tracker("flow", {"silhouette": {"bins_log2": 9}})
+
+
+def test_adapter_options_use_the_same_parser() -> None:
+    name = sorted(CLASSICAL)[0]
+    from raptor.frontend.track.opencv import OpenCVTracker
+
+    tr = make_tracker(name, {"max_area_ratio": 1.5, "silhouette": {"threshold": 0.7}})
+    assert isinstance(tr, OpenCVTracker)
+    assert tr.config.max_area_ratio == 1.5 and tr.config.silhouette.threshold == 0.7
+    with pytest.raises(InputError, match=f"unknown {name} tracker options: bogus"):
+        make_tracker(name, {"bogus": 1})
+    with pytest.raises(InputError, match=r"silhouette\.bogus"):
+        make_tracker(name, {"silhouette": {"bogus": 1}})
+
+
+def test_one_acceptance_predicate_for_tracking_and_searching() -> None:
+    from raptor.frontend.track.flow import (
+        MIN_FILL,
+        REACQUIRE_MAX_AREA,
+        REACQUIRE_MIN_AREA,
+        AcceptConfig,
+        accepts,
+    )
+    from raptor.frontend.track.silhouette import Roi, Silhouette
+
+    def sil(box: list[float], area: float | None = None) -> Silhouette:
+        b = np.array(box)
+        a = float(b[2] * b[3]) if area is None else area
+        empty = np.zeros(0, np.intp)
+        return Silhouette(b, 0.5, a, Roi(0, 0, 10, 10, 1.0), np.zeros((10, 10), np.uint8),
+                          empty, empty)
+
+    lim = AcceptConfig()
+    expected = np.array([100.0, 80.0, 40.0, 20.0, 0.0])
+    ref = 800.0
+    assert accepts(sil([101.0, 80.0, 41.0, 20.0, 0.0]), expected, ref, lim, searching=False)
+    assert not accepts(None, expected, ref, lim, searching=False)
+    # too large against the propagated box (x1.6 area), or too far off-centre (0.4 x 40 px)
+    assert not accepts(sil([100.0, 80.0, 64.0, 20.0, 0.0]), expected, ref, lim, False)
+    assert not accepts(sil([116.0, 80.0, 40.0, 20.0, 0.0]), expected, ref, lim, False)
+    # a box of the right size but almost no foreground in it
+    assert not accepts(sil([100.0, 80.0, 40.0, 20.0, 0.0], area=MIN_FILL * 800.0 * 0.9),
+                       expected, ref, lim, False)
+    # searching: only the size against the reference area counts, wherever the box is
+    far = [300.0, 10.0, 40.0, 20.0, 0.0]
+    assert accepts(sil(far), expected, ref, lim, searching=True)
+    assert not accepts(sil(far), expected, ref, lim, searching=False)
+    side = np.sqrt(REACQUIRE_MAX_AREA * ref) * 1.01
+    assert not accepts(sil([300.0, 10.0, side, side, 0.0]), expected, ref, lim, True)
+    side = np.sqrt(REACQUIRE_MIN_AREA * ref) * 0.99
+    assert not accepts(sil([300.0, 10.0, side, side, 0.0]), expected, ref, lim, True)

@@ -624,16 +624,12 @@ class ImageLoop:
             a = detection_aabb(det)
             box = np.array([a[0], a[1], a[2], a[3], 0.0])
             handling = self.config.unmeasured_boxes
-        return box, float(det.score), handling, bool(res.partial)
+        return box, float(det.score), handling, False
 
     def _handling(self, res: TrackResult) -> str:
         """How a tracker box updates the filter: ``use``, ``skip`` or ``centre``
         (``LoopConfig.partial_boxes`` for a partial box, ``unmeasured_boxes`` for a box
         without a silhouette)."""
-        if res.partial:
-            return self.config.partial_boxes
-        if not res.silhouette:
-            return self.config.unmeasured_boxes
         return BOX_USE
 
     def _apply_box(self, tr: _Track, box: np.ndarray, handling: str, partial: bool
@@ -763,7 +759,7 @@ class ImageLoop:
                 tr.last_box = box
                 continue
             handling = self._handling(res)
-            partial = bool(res.partial)
+            partial = False
             outcome, updated, g = self._apply_box(tr, box, handling, partial)
             times["filter"] += clock() - t2
             meas[oid] = LoopMeasurement(oid, tr.obj.name, box, float(res.score), SOURCE_TRACKER,

@@ -20,10 +20,11 @@ Images are ``(H, W, 3) uint8`` BGR (as ``cv2.imread`` gives) or ``(H, W) uint8``
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, TypeVar, cast, runtime_checkable
 
 import numpy as np
 
@@ -38,6 +39,7 @@ __all__ = [
     "TrackerFactory",
     "as_angled_box",
     "make_tracker",
+    "options_from_mapping",
     "register_tracker",
     "tracker_names",
 ]
@@ -78,21 +80,11 @@ class TrackResult:
         box: ``(5,)`` angled box [cx, cy, w, h, angle] seen in the image (canonical form).
         score: confidence in [0, 1]; low when the object is lost (occluded, out of view, drift).
         mask: optional ``(H, W) bool`` silhouette in full-image coordinates, or None.
-        partial: the tracker sees evidence that the object is partly hidden (an occluder's
-            edge cuts its silhouette, :mod:`raptor.frontend.track.occlusion`): the box covers
-            the visible part only, so its size understates the object's. Trackers without
-            such a test leave it False.
-        silhouette: the box is the outline of the object as segmented in this image; False
-            when the tracker could not segment it and reports a box carried over from the last
-            frame (moved by the flow or the motion prior) or the start box, whose size is not a
-            measurement. Trackers without a segmentation leave it True.
     """
 
     box: np.ndarray
     score: float
     mask: np.ndarray | None = None
-    partial: bool = False
-    silhouette: bool = True
 
 
 @runtime_checkable
@@ -127,6 +119,53 @@ def as_angled_box(box: np.ndarray | Any) -> np.ndarray:
     if out[2] <= 0 or out[3] <= 0:
         raise InputError(f"box width and height must be > 0, got w={out[2]:g}, h={out[3]:g}")
     return canonical_box(out)
+
+
+_Options = TypeVar("_Options")
+
+
+def _option_group(f: dataclasses.Field[Any]) -> type[Any] | None:
+    """The dataclass type of an option group field (one whose default is a dataclass), else
+    None."""
+    if f.default_factory is not dataclasses.MISSING and dataclasses.is_dataclass(
+            f.default_factory):
+        return cast(type[Any], f.default_factory)
+    if f.default is not dataclasses.MISSING and dataclasses.is_dataclass(f.default):
+        return type(f.default)
+    return None
+
+
+def options_from_mapping(kind: type[_Options], options: Mapping[str, Any], what: str,
+                         _path: str = "") -> _Options:
+    """Build the (frozen) options dataclass ``kind`` from ``options`` (option name -> value).
+
+    A field whose default is itself a dataclass is an option group: it takes a nested mapping of
+    the group's options (built the same way) or an instance. Options not given keep their
+    defaults. ``what`` names the options in errors (e.g. ``"flow tracker"``).
+
+    Raises:
+        InputError: an unknown option (named with its group, e.g. ``flow.bogus``), a group given
+            as something else than a mapping, or a value the dataclass rejects.
+    """
+    fields = {f.name: f for f in dataclasses.fields(cast(Any, kind))}
+    unknown = sorted(set(options) - set(fields))
+    if unknown:
+        raise InputError(f"unknown {what} options: {', '.join(_path + u for u in unknown)} "
+                         f"(known: {', '.join(_path + k for k in fields)})")
+    kw = dict(options)
+    for name, value in options.items():
+        group = _option_group(fields[name])
+        if group is None:
+            continue
+        if isinstance(value, Mapping):
+            kw[name] = options_from_mapping(group, value, what, f"{_path}{name}.")
+        elif not isinstance(value, group):
+            raise InputError(f"bad {what} options: {_path}{name} must be a mapping of options")
+    try:
+        return kind(**kw)
+    except (TypeError, ValueError) as exc:
+        where = f" ({_path[:-1]})" if _path else ""
+        raise InputError(f"bad {what} options{where}: {exc}") from exc
 
 
 #: A factory builds a tracker from a config mapping (keyword options of that tracker).

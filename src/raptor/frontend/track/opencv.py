@@ -25,7 +25,13 @@ import cv2
 import numpy as np
 
 from raptor.errors import InputError
-from raptor.frontend.track import TrackPrior, TrackResult, as_angled_box, register_tracker
+from raptor.frontend.track import (
+    TrackPrior,
+    TrackResult,
+    as_angled_box,
+    options_from_mapping,
+    register_tracker,
+)
 from raptor.frontend.track.silhouette import ColourModel, SilhouetteConfig, extract_silhouette
 from raptor.geometry import box_corners, canonical_box
 
@@ -188,14 +194,11 @@ def _factory(name: str) -> Callable[[Mapping[str, Any]], OpenCVTracker]:
         models = kw.pop("models", {})
         if name in LEARNED and not models:
             models = {k: kw.pop(k) for k in LEARNED[name] if k in kw}
-        sil = kw.pop("silhouette", None)
-        try:
-            cfg = OpenCVTrackerConfig(
-                name=name, models=dict(models),
-                silhouette=SilhouetteConfig(**sil) if isinstance(sil, Mapping)
-                else SilhouetteConfig(), **kw)
-        except TypeError as exc:
-            raise InputError(f"bad options for tracker {name!r}: {exc}") from exc
+        if "name" in kw:
+            raise InputError(f"unknown {name} tracker options: name")
+        cfg = options_from_mapping(OpenCVTrackerConfig,
+                                   {"name": name, "models": dict(models), **kw},
+                                   f"{name} tracker")
         return OpenCVTracker(cfg)
     return make
 

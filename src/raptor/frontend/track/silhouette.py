@@ -17,11 +17,11 @@ Method (all on a small region of interest, downscaled so its longer side is at m
    ``core_threshold`` is kept only if it lies within ``core_reach_px`` (8-connected steps through
    foreground pixels) of one at or above it; then connected components. Colours the object
    shares with the background (a thin dark part's blend with the wall, the same as a darker
-   patch of the wall) have intermediate probabilities; without the hysteresis such a patch
-   touching a thin part of the object joins the silhouette, the next expected box (and search
-   region) includes it, and the box runs away into it by the search margin each frame. The
-   object's blended outline lies within the blur width (1-2 px) of its confident colours, so it
-   is kept.
+   patch of the wall) have intermediate probabilities; the hysteresis keeps such a patch from
+   joining the silhouette through a thin part of the object (the next expected box, and search
+   region, would include it and the box would run away into it by the search margin each
+   frame). The object's blended outline lies within the blur width (1-2 px) of its confident
+   colours, so it is kept.
 3. The silhouette is the union of the components whose centroid lies inside the expected box and
    whose area is at least ``min_component`` of it (a quadrotor's propellers and body are separate
    blobs).
@@ -30,9 +30,8 @@ Method (all on a small region of interest, downscaled so its longer side is at m
    optics, demosaicing, resampling and compression (and a renderer's antialiasing) spread every
    edge over 1-3 px: the pixels just outside the outline carry a blend of object and background
    colours, and such blends are in the object's colour histogram (the first box holds the
-   object's own blurred edges), so the classified mask is about one pixel too large all round
-   (on the rendered drone sequences: a full 1-px ring, boxes 5-15 % too large, depth 10 % too
-   near). Each pixel of the band around the mask's boundary gets a coverage estimate
+   object's own blurred edges), so the classified mask is about one pixel too large all round.
+   Each pixel of the band around the mask's boundary gets a coverage estimate
    ``alpha = (c - B) . (F - B) / |F - B|^2`` (linear mixing of the local object colour ``F``,
    the mean of the mask's interior pixels nearby, and the local background colour ``B``, the
    mean of the pixels well outside it; Gaussian-weighted, ``edge_sigma``); pixels of the band
@@ -42,6 +41,8 @@ Method (all on a small region of interest, downscaled so its longer side is at m
    the object and background colours are too close to tell (``|F - B| < edge_min_contrast``)
    the classified mask is kept. Without refinement, the box is the min-area rectangle of the
    boundary pixel centres grown by half a pixel on each side.
+
+Design notes and measurements: docs/TRACKER.md.
 """
 
 from __future__ import annotations
@@ -101,8 +102,7 @@ class SilhouetteConfig:
             Euclidean over the channels) leave the classified mask unchanged there.
         core_threshold: hysteresis (step 2 of the module docstring): a foreground pixel whose
             probability is below this is kept only within ``core_reach_px`` (through foreground
-            pixels) of one at or above it. ``<= threshold`` turns the hysteresis off (the
-            behaviour before it).
+            pixels) of one at or above it. ``<= threshold`` turns the hysteresis off.
         core_reach_px: that reach in full-image px (at least one ROI px).
     """
 
@@ -170,17 +170,21 @@ class Roi:
 
 
 def make_roi(box: np.ndarray, extent: float, pad_px: float, shape: tuple[int, ...],
-             max_side: int) -> Roi | None:
-    """ROI around angled ``box (5,)``: its axis-aligned bounds grown by ``extent`` x its larger
-    side + ``pad_px`` on every side, clipped to the image ``shape``; None if nothing is left."""
+             max_side: int, shift: np.ndarray | None = None, min_side_px: int = 2) -> Roi | None:
+    """ROI around angled ``box (5,)`` (and, given ``shift (2,)`` px, the same box moved by it):
+    the axis-aligned bounds grown by ``extent`` x the box's larger side + ``pad_px`` on every
+    side, clipped to the image ``shape`` and resampled so its longer side is at most
+    ``max_side``; None when fewer than ``min_side_px`` columns or rows are left."""
     c = box_corners(box)
+    if shift is not None:
+        c = np.concatenate([c, c + shift])
     grow = extent * max(box[2], box[3]) + pad_px
     h, w = int(shape[0]), int(shape[1])
     x0 = max(0, int(np.floor(c[:, 0].min() - grow)))
     y0 = max(0, int(np.floor(c[:, 1].min() - grow)))
     x1 = min(w, int(np.ceil(c[:, 0].max() + grow)) + 1)
     y1 = min(h, int(np.ceil(c[:, 1].max() + grow)) + 1)
-    if x1 - x0 < 2 or y1 - y0 < 2:
+    if x1 - x0 < min_side_px or y1 - y0 < min_side_px:
         return None
     scale = min(1.0, max_side / max(x1 - x0, y1 - y0))
     return Roi(x0, y0, x1, y1, scale)
@@ -196,9 +200,8 @@ def crop_roi(image: np.ndarray, roi: Roi) -> np.ndarray:
 
 def area_resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """Downscale ``image`` to ``size`` (width, height): block means by the largest integer
-    factor (``INTER_AREA``'s fast path), then bilinear for the remaining factor below 2. About
-    10x faster than one ``INTER_AREA`` call at a non-integer factor; on smooth images the two
-    differ by ~0.25 DN on average."""
+    factor (``INTER_AREA``'s fast path), then bilinear for the remaining factor below 2 (close
+    to one ``INTER_AREA`` call, and much faster at a non-integer factor)."""
     h, w = image.shape[:2]
     k = int(min(w / max(size[0], 1), h / max(size[1], 1)))
     if k >= 2:
@@ -330,9 +333,8 @@ def ring_foreground_share(image: np.ndarray, box: np.ndarray, model: ColourModel
     """Share of foreground-coloured pixels in the ring between angled ``box (5,)`` grown by
     ``inner`` and by ``outer`` x its larger side (full-image px).
 
-    A distinct object has almost none (< 0.15 on the rendered sequences); a box over part of a
-    larger surface (e.g. an object hidden behind a wall at init) has many, since its colours go on
-    around the box.
+    A distinct object has almost none; a box over part of a larger surface (e.g. an object hidden
+    behind a wall at init) has many, since its colours go on around the box.
     """
     cfg = model.config
     roi = make_roi(box, outer, cfg.search_pad_px, image.shape, 2 * cfg.max_side)
@@ -384,11 +386,7 @@ def coverage_alpha(crop: np.ndarray, mask: np.ndarray, sigma: float = 2.0,
         return np.where(band_full, m_full.astype(np.float32), alpha_full)
     # work on the band's bounding window grown by the Gaussian's support and the reach (the
     # values at the band's pixels are the same as on the whole crop, up to the blur's border)
-    ys, xs = np.nonzero(band_full)
-    pad = int(np.ceil(4.0 * sigma)) + reach + 1
-    H, W = m_full.shape
-    y0, y1 = max(0, int(ys.min()) - pad), min(H, int(ys.max()) + pad + 1)
-    x0, x1 = max(0, int(xs.min()) - pad), min(W, int(xs.max()) + pad + 1)
+    y0, y1, x0, x1 = _band_window(band_full, int(np.ceil(4.0 * sigma)) + reach + 1)
     m = m_full[y0:y1, x0:x1]
     core = core_full[y0:y1, x0:x1]
     outside = outside_full[y0:y1, x0:x1]
@@ -399,30 +397,8 @@ def coverage_alpha(crop: np.ndarray, mask: np.ndarray, sigma: float = 2.0,
         img = img[..., None]
     if not outside.any():  # the band fills the window: nothing to blend against
         return np.where(band_full, m_full.astype(np.float32), alpha_full)
-    h, w = m.shape
     by, bx = np.nonzero(band)
-
-    def local_mean(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        wf = weights.astype(np.float32)
-        num = cv2.GaussianBlur(img * wf[..., None], (0, 0), sigma,
-                               borderType=cv2.BORDER_CONSTANT)
-        den = cv2.GaussianBlur(wf, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
-        if num.ndim == 2:
-            num = num[..., None]
-        d = den[by, bx]
-        mean = num[by, bx] / np.maximum(d, 1e-6)[:, None]
-        return mean, d >= 1e-3
-
-    B, b_ok = local_mean(outside)
-    if not b_ok.all():
-        B[~b_ok] = img[outside > 0].mean(axis=0)
-    Fm, f_ok = local_mean(core) if core.any() else (np.zeros_like(B), np.zeros(len(by), bool))
-    if not f_ok.all():
-        Fm2, f2_ok = local_mean(m)
-        Fm[~f_ok] = Fm2[~f_ok]
-        glob = img[m > 0].mean(axis=0)
-        Fm[~f_ok & ~f2_ok] = glob
-    u = Fm - B                                                    # (n, C) object direction
+    B, u = _local_colours(img, m, core, outside, by, bx, sigma)
     kernel = _alpha_kernel_compiled()
     if kernel is not None:
         a_out = np.empty(len(by), np.float32)
@@ -431,7 +407,61 @@ def coverage_alpha(crop: np.ndarray, mask: np.ndarray, sigma: float = 2.0,
                np.ascontiguousarray(u, dtype=np.float32), int(reach), float(min_cos),
                float(min_contrast), a_out)
         alpha[by, bx] = a_out
-        return alpha_full
+    else:
+        alpha[by, bx] = _band_alpha(img, m, by, bx, B, u, reach, min_cos, min_contrast)
+    return alpha_full
+
+
+def _band_window(band: np.ndarray, pad: int) -> tuple[int, int, int, int]:
+    """``(y0, y1, x0, x1)``: the bounding window of the nonzero pixels of ``band (h, w)`` grown
+    by ``pad`` px on every side, clipped to the array."""
+    ys, xs = np.nonzero(band)
+    H, W = band.shape
+    y0, y1 = max(0, int(ys.min()) - pad), min(H, int(ys.max()) + pad + 1)
+    x0, x1 = max(0, int(xs.min()) - pad), min(W, int(xs.max()) + pad + 1)
+    return y0, y1, x0, x1
+
+
+def _local_mean(img: np.ndarray, weights: np.ndarray, by: np.ndarray, bx: np.ndarray,
+                sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Gaussian-weighted (std ``sigma``) mean colour ``(n, C)`` of ``img (h, w, C)`` over the
+    pixels of ``weights (h, w)``, at the band pixels ``(by, bx) (n,)``, and ``(n,) bool``: whether
+    enough weight is near for it to mean anything."""
+    wf = weights.astype(np.float32)
+    num = cv2.GaussianBlur(img * wf[..., None], (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
+    den = cv2.GaussianBlur(wf, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
+    if num.ndim == 2:
+        num = num[..., None]
+    d = den[by, bx]
+    mean = num[by, bx] / np.maximum(d, 1e-6)[:, None]
+    return mean, d >= 1e-3
+
+
+def _local_colours(img: np.ndarray, m: np.ndarray, core: np.ndarray, outside: np.ndarray,
+                   by: np.ndarray, bx: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Local background colour ``B (n, C)`` and object direction ``u = F_mean - B (n, C)`` at the
+    band pixels ``(by, bx)`` of :func:`coverage_alpha` (``m``, ``core``, ``outside``: the mask,
+    its interior and the pixels well outside it, ``(h, w)``)."""
+    B, b_ok = _local_mean(img, outside, by, bx, sigma)
+    if not b_ok.all():
+        B[~b_ok] = img[outside > 0].mean(axis=0)
+    if core.any():
+        Fm, f_ok = _local_mean(img, core, by, bx, sigma)
+    else:
+        Fm, f_ok = np.zeros_like(B), np.zeros(len(by), bool)
+    if not f_ok.all():
+        Fm2, f2_ok = _local_mean(img, m, by, bx, sigma)
+        Fm[~f_ok] = Fm2[~f_ok]
+        glob = img[m > 0].mean(axis=0)
+        Fm[~f_ok & ~f2_ok] = glob
+    return B, Fm - B
+
+
+def _band_alpha(img: np.ndarray, m: np.ndarray, by: np.ndarray, bx: np.ndarray, B: np.ndarray,
+                u: np.ndarray, reach: int, min_cos: float, min_contrast: float) -> np.ndarray:
+    """Coverage ``(n,)`` of the band pixels ``(by, bx)``: the numpy reference of
+    :func:`_alpha_kernel` (same arguments, ``u`` its ``U``)."""
+    h, w = m.shape
     uu = np.sum(u * u, axis=1)
     # the least blended mask pixel along u within reach
     off = np.arange(-reach, reach + 1)
@@ -449,8 +479,8 @@ def coverage_alpha(crop: np.ndarray, mask: np.ndarray, sigma: float = 2.0,
     dd = np.sum(d * d, axis=1)
     cb = img[by, bx] - B
     a = np.clip(np.sum(cb * d, axis=1) / np.maximum(dd, 1e-6), 0.0, 1.0)
-    alpha[by, bx] = np.where(dd >= min_contrast ** 2, a, m[by, bx].astype(np.float32))
-    return alpha_full
+    out: np.ndarray = np.where(dd >= min_contrast ** 2, a, m[by, bx].astype(np.float32))
+    return out
 
 
 def _alpha_kernel(img: np.ndarray, m: np.ndarray, by: np.ndarray, bx: np.ndarray,
@@ -566,18 +596,7 @@ def extract_silhouette(image: np.ndarray, box: np.ndarray, model: ColourModel,
     if n <= 1:
         return Silhouette(None, fg_share, 0.0, roi, np.zeros_like(fg), empty, bg_idx)
     areas = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
-    if keep == "largest":
-        sel = np.zeros(n - 1, bool)
-        sel[int(np.argmax(areas))] = True
-    else:
-        # centroid inside the box grown by half the search margin, in box coordinates
-        g = _grow(b, 0.5 * margin, 1.0)
-        ca, sa = np.cos(g[4]), np.sin(g[4])
-        d = cents[1:] - g[:2]
-        du = d[:, 0] * ca + d[:, 1] * sa
-        dv = -d[:, 0] * sa + d[:, 1] * ca
-        sel = (np.abs(du) <= 0.5 * g[2]) & (np.abs(dv) <= 0.5 * g[3])
-        sel &= areas >= cfg.min_component * n_inner
+    sel = _select_components(areas, cents[1:], b, margin, keep, cfg.min_component * n_inner)
     if not sel.any():
         return Silhouette(None, fg_share, 0.0, roi, np.zeros_like(fg), empty, bg_idx)
     lut = np.concatenate([[0], sel.astype(np.uint8)])
@@ -588,17 +607,45 @@ def extract_silhouette(image: np.ndarray, box: np.ndarray, model: ColourModel,
             box, mask = refined
             area = float(np.count_nonzero(mask)) / roi.scale ** 2
             return Silhouette(box, fg_share, area, roi, mask, idx[mask.astype(bool)], bg_idx)
+    out = _pixel_outline_box(mask, roi)
+    area = float(areas[sel].sum()) / roi.scale ** 2
+    return Silhouette(out, fg_share, area, roi, mask, idx[mask.astype(bool)], bg_idx)
+
+
+def _select_components(areas: np.ndarray, centroids: np.ndarray, box_roi: np.ndarray,
+                       margin: float, keep: str, min_area: float) -> np.ndarray:
+    """``(k,) bool``: the connected components (``areas (k,)``, ``centroids (k, 2)``, ROI px)
+    that make the silhouette around the expected ``box_roi (5,)`` (ROI px): the largest one
+    (``keep="largest"``), or those whose centroid lies inside the box grown by half the search
+    ``margin`` and whose area is at least ``min_area``."""
+    if keep == "largest":
+        sel = np.zeros(len(areas), bool)
+        sel[int(np.argmax(areas))] = True
+        return sel
+    # centroid inside the box grown by half the search margin, in box coordinates
+    g = _grow(box_roi, 0.5 * margin, 1.0)
+    ca, sa = np.cos(g[4]), np.sin(g[4])
+    d = centroids - g[:2]
+    du = d[:, 0] * ca + d[:, 1] * sa
+    dv = -d[:, 0] * sa + d[:, 1] * ca
+    sel = (np.abs(du) <= 0.5 * g[2]) & (np.abs(dv) <= 0.5 * g[3])
+    sel &= areas >= min_area
+    return sel
+
+
+def _pixel_outline_box(mask: np.ndarray, roi: Roi) -> np.ndarray:
+    """Canonical box ``(5,)`` (full-image px) of the pixel boundary of ``mask (h, w) uint8``.
+
+    The mask samples the object at pixel centres, so the continuous outline lies about half a
+    (ROI) pixel beyond the boundary pixels' centres: the min-area box of those centres, each
+    side moved out by half a pixel (the rule gt_boxes.csv uses, raptor.sim.render).
+    """
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     pts = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float64)
-    # The mask samples the object at pixel centres, so the continuous outline lies about half a
-    # (ROI) pixel beyond the boundary pixels' centres: the min-area box of those centres, each
-    # side moved out by half a pixel (the rule gt_boxes.csv uses, raptor.sim.render).
     full = roi.to_full(pts)
     (cx, cy), (w, h), deg = cv2.minAreaRect(full.astype(np.float32))
     pad = 1.0 / roi.scale
-    out = canonical_box(np.array([cx, cy, w + pad, h + pad, np.deg2rad(deg)]))
-    area = float(areas[sel].sum()) / roi.scale ** 2
-    return Silhouette(out, fg_share, area, roi, mask, idx[mask.astype(bool)], bg_idx)
+    return canonical_box(np.array([cx, cy, w + pad, h + pad, np.deg2rad(deg)]))
 
 
 def _core_reach(fg: np.ndarray, prob: np.ndarray, core_threshold: float,
