@@ -8,7 +8,8 @@ medians per variant (the tuning tool behind the loop figures in docs/PIPELINE.md
 A variant is ``NAME=`` (the defaults) or ``NAME=FIELD=VALUE[,FIELD=VALUE...]`` where FIELD is a
 :class:`raptor.pipeline.LoopConfig` field, ``backend.<BackendConfig field>`` (nested groups
 with dots: ``backend.mirror.window_s``) or
-``tracker.<tracker option>`` (an entry of ``LoopConfig.tracker_config``) and VALUE a Python
+``tracker.<group>.<option>`` (an entry of ``LoopConfig.tracker_config``, e.g.
+``tracker.limits.max_side_growth``) and VALUE a Python
 literal (a bare word is a string). Tune on seeds 0.. only: 1000.. are the held-out
 seeds of ``bench_loop.py``. Sequences are rendered once into ``--cache``.
 """
@@ -60,8 +61,11 @@ def parse_variant(spec: str) -> tuple[str, dict[str, Any], dict[str, Any]]:
         if field.startswith("backend."):
             backend_kw[field.removeprefix("backend.")] = _value(value)
         elif field.startswith("tracker."):
-            loop_kw.setdefault("tracker_config", {})[field.removeprefix("tracker.")] = _value(
-                value)
+            *groups, key = field.removeprefix("tracker.").split(".")
+            opts = loop_kw.setdefault("tracker_config", {})
+            for g in groups:
+                opts = opts.setdefault(g, {})
+            opts[key] = _value(value)
         else:
             loop_kw[field] = _value(value)
     return name, loop_kw, backend_kw

@@ -18,10 +18,10 @@ from raptor.geometry import matrix_from_quat, quat_from_rotvec
 from raptor.io import read_gt_boxes, read_poses
 from raptor.pipeline.config import BackendConfig, LoopConfig, MirrorTest, UprightPrior
 from raptor.pipeline.loop import ImageLoop, LoopFrameResult
-from raptor.pipeline.sinks import BoxCsvSink, PoseCsvSink
-from raptor.pipeline.track import FilterSetup, ObjectTrack, measured_box_in_view, reported_state
 from raptor.pipeline.oracle import OracleDetector, oracle_detector
+from raptor.pipeline.sinks import BoxCsvSink, PoseCsvSink
 from raptor.pipeline.sources import FolderSource, Frame, SequenceSource, VideoSource
+from raptor.pipeline.track import FilterSetup, ObjectTrack, measured_box_in_view, reported_state
 
 
 def _render(out: Path, **kw: object) -> Path:
