@@ -15,16 +15,14 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from raptor.errors import InputError
 
 if TYPE_CHECKING:
-    from raptor.camera import Camera
-    from raptor.frontend.detect import Detector
     from raptor.io import BoxTable, PoseTable, Sequence
-    from raptor.objects import ObjectClass
-    from raptor.pipeline import BackendConfig, LoopConfig, LoopResult, LoopSink
-    from raptor.pipeline.loop import ImageLoop
-    from raptor.pipeline.sinks import OverlaySink
+    from raptor.pipeline import BackendConfig, BoxBackend, FrameRecord
+    from raptor.pipeline.outdir import RunDirectory
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -67,6 +65,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="evaluation only: treat CLASS as symmetric about AXIS (see raptor evaluate)",
     )
     parser.add_argument("--no-eval", action="store_true", help="do not evaluate against gt.csv")
+    parser.add_argument(
+        "--overwrite", action="store_true",
+        help="replace the outputs of an earlier run in OUT (and an existing --bag-out file); "
+        "without it such an OUT is refused",
+    )
     _add_image_args(parser)
     parser.set_defaults(run=run)
 
@@ -90,15 +93,16 @@ def _add_image_args(parser: argparse.ArgumentParser) -> None:
                    help="bag CameraInfo topic")
     g.add_argument("--fps", type=float, default=None, metavar="F",
                    help="frame rate of folders / videos without timing")
-    g.add_argument("--detector", default="default", metavar="NAME|MODEL",
+    g.add_argument("--detector", default=None, metavar="NAME|MODEL",
                    help="detector: default (the shipped model), oracle (SEQ/gt_boxes.csv of a "
                    "rendered sequence), auto (the default model if a probe on the rendered "
                    "sequence finds its objects, else the oracle, announced), or a .onnx / .pt "
-                   "model")
-    g.add_argument("--tracker", default="flow", metavar="NAME", help="visual tracker (flow)")
-    g.add_argument("--redetect", type=float, default=5.0, metavar="S",
+                   "model (default: default)")
+    g.add_argument("--tracker", default=None, metavar="NAME",
+                   help="visual tracker (default: flow)")
+    g.add_argument("--redetect", type=float, default=None, metavar="S",
                    help="periodic re-detection every S seconds (default 5)")
-    g.add_argument("--min-score", type=float, default=0.3, metavar="X",
+    g.add_argument("--min-score", type=float, default=None, metavar="X",
                    help="tracker score below which an object is re-detected (default 0.3)")
     g.add_argument("--min-confidence", type=float, default=None, metavar="X",
                    help="detection check: minimum detector confidence (default 0.5)")
@@ -112,7 +116,7 @@ def _add_image_args(parser: argparse.ArgumentParser) -> None:
                    help="camera poses T_world_cam (TUM) to filter in a world frame; 'auto' = "
                    "SEQ/camera_poses.txt (boxes mode and image loop)")
     g.add_argument("--video", type=Path, default=None, metavar="OUT.mp4",
-                   help="write an overlay video")
+                   help="write an overlay video (boxes mode: needs the sequence's images)")
     g.add_argument("--show", action="store_true", help="show the overlay in a window")
     g.add_argument("--bag-out", type=Path, default=None, metavar="BAG",
                    help="also write the poses as a bag (PoseWithCovarianceStamped per object)")
@@ -128,6 +132,7 @@ class Outputs:
     video: Path | None = None
     show: bool = False
     bag_out: Path | None = None
+    overwrite: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,27 +145,52 @@ class BoxesJob:
     outputs: Outputs
 
 
-@dataclasses.dataclass(frozen=True)
-class ImageJob:
-    """``raptor track`` on images: the input, how to read it, the detector and the loop."""
+#: Options of the image loop only: (argparse dest, flag).
+IMAGE_LOOP_FLAGS: tuple[tuple[str, str], ...] = (
+    ("camera", "--camera"), ("objects", "--objects"), ("image_topic", "--image-topic"),
+    ("camera_info_topic", "--camera-info-topic"), ("fps", "--fps"), ("detector", "--detector"),
+    ("tracker", "--tracker"), ("redetect", "--redetect"), ("min_score", "--min-score"),
+    ("min_confidence", "--min-confidence"), ("protocol", "--protocol"),
+    ("classes", "--classes"), ("max_per_class", "--max-per-class"), ("show", "--show"),
+)
 
-    source: str
-    loop: LoopConfig
-    outputs: Outputs
-    detector: str = "default"
-    camera: Path | None = None
-    objects: Path | None = None
-    image_topic: str | None = None
-    camera_info_topic: str | None = None
-    fps: float | None = None
+
+def given_flags(args: argparse.Namespace, flags: tuple[tuple[str, str], ...]) -> list[str]:
+    """The flags of ``flags`` that the command line set (not None / False)."""
+    return [flag for dest, flag in flags if getattr(args, dest, None) not in (None, False)]
 
 
 def run(args: argparse.Namespace) -> int:
+    import signal
+
+    from raptor.cli.track_images import image_job, run_images
+
     mode, why = choose_mode(args.sequence, args.front_end, args.boxes)
+    check_mode_flags(args, mode, why)
     print(f"raptor track: mode {mode} ({why})", flush=True)
+    signal.signal(signal.SIGTERM, _terminate)  # finish the outputs as on Ctrl-C
     if mode == "boxes":
         return run_backend(boxes_job(args))
     return run_images(image_job(args))
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def check_mode_flags(args: argparse.Namespace, mode: str, why: str) -> None:
+    """Refuse options that do not apply to the chosen mode.
+
+    Raises:
+        InputError: naming the flags and why they do not apply.
+    """
+    if mode == "boxes":
+        ignored = given_flags(args, IMAGE_LOOP_FLAGS)
+        if ignored:
+            raise InputError(f"{', '.join(ignored)} only apply to the image loop, and this run "
+                             f"tracks recorded boxes ({why})")
+    elif args.boxes is not None:
+        raise InputError(f"--boxes applies to boxes mode, and this run is the image loop ({why})")
 
 
 def choose_mode(spec: Path, front_end: str, boxes: Path | None) -> tuple[str, str]:
@@ -184,15 +214,26 @@ def choose_mode(spec: Path, front_end: str, boxes: Path | None) -> tuple[str, st
 # ------------------------------------------------------------------------------ typed configs
 
 
-def _outputs(args: argparse.Namespace) -> Outputs:
+def outputs_from_args(args: argparse.Namespace) -> Outputs:
+    """The outputs a command line asks for, checked before any work starts."""
     from raptor.cli.evaluate import parse_symmetric
+    from raptor.pipeline.outdir import check_output_file
 
-    return Outputs(out=args.out, evaluate=not args.no_eval,
-                   symmetric=tuple(parse_symmetric(args.symmetric).items()),
-                   video=args.video, show=args.show, bag_out=args.bag_out)
+    outputs = Outputs(out=args.out, evaluate=not args.no_eval,
+                      symmetric=tuple(parse_symmetric(args.symmetric).items()),
+                      video=args.video, show=bool(args.show), bag_out=args.bag_out,
+                      overwrite=args.overwrite)
+    for path, option in ((outputs.bag_out, "--bag-out"), (outputs.video, "--video")):
+        if path is not None and not _inside(path, outputs.out):
+            check_output_file(path, option, overwrite=outputs.overwrite)
+    return outputs
 
 
-def _backend(args: argparse.Namespace, *, image_loop: bool) -> BackendConfig:
+def _inside(path: Path, folder: Path) -> bool:
+    return path.resolve().is_relative_to(folder.resolve())
+
+
+def backend_from_args(args: argparse.Namespace, *, image_loop: bool) -> BackendConfig:
     """The back-end settings the options ask for (the configs validate the values)."""
     from raptor.filter import UKFConfig
     from raptor.pipeline import BackendConfig
@@ -214,31 +255,8 @@ def _backend(args: argparse.Namespace, *, image_loop: bool) -> BackendConfig:
 def boxes_job(args: argparse.Namespace) -> BoxesJob:
     """The boxes-mode job of a ``raptor track`` command line."""
     return BoxesJob(sequence=args.sequence, boxes=args.boxes,
-                    backend=_backend(args, image_loop=False), outputs=_outputs(args))
-
-
-def image_job(args: argparse.Namespace) -> ImageJob:
-    """The image-loop job of a ``raptor track`` command line."""
-    from raptor.frontend.detect.checks import DetectionCheckConfig
-    from raptor.pipeline import LoopConfig
-
-    checks = DetectionCheckConfig()
-    if args.min_confidence is not None:
-        checks = dataclasses.replace(checks, min_score=args.min_confidence)
-    classes = None
-    if args.classes:
-        classes = tuple(c.strip() for c in args.classes.split(",") if c.strip())
-    loop = LoopConfig(
-        backend=_backend(args, image_loop=True), tracker=args.tracker, checks=checks,
-        redetect_period_s=args.redetect, tracker_min_score=args.min_score,
-        protocol=args.protocol, classes_of_interest=classes,
-        max_tracks_per_class=args.max_per_class,
-    )
-    return ImageJob(
-        source=str(args.sequence), loop=loop, outputs=_outputs(args), detector=args.detector,
-        camera=args.camera, objects=args.objects, image_topic=args.image_topic,
-        camera_info_topic=args.camera_info_topic, fps=args.fps,
-    )
+                    backend=backend_from_args(args, image_loop=False),
+                    outputs=outputs_from_args(args))
 
 
 # ------------------------------------------------------------------------------ boxes mode
@@ -246,43 +264,161 @@ def image_job(args: argparse.Namespace) -> ImageJob:
 
 def run_backend(job: BoxesJob, *, show_progress: bool = True) -> int:
     """The back-end path of ``raptor track``: load, track (writing poses.csv as it goes), write
-    TUM files, print the summary and the evaluation."""
-    from raptor.cli._common import progress
-    from raptor.io import load_sequence, read_boxes
-    from raptor.pipeline import PoseWriter, iter_frames, make_backend, write_tum_files
+    TUM files (and the bag and the overlay video when asked), print the summary and the
+    evaluation. Interrupted (Ctrl-C, SIGTERM), it finishes the outputs of the frames done."""
+    from raptor.io import load_sequence
+    from raptor.pipeline import make_backend
+    from raptor.pipeline.outdir import RunDirectory
 
     sequence = load_sequence(job.sequence)
-    boxes: BoxTable | None
-    if job.boxes is not None:
-        boxes = read_boxes(job.boxes, frames=sequence.frames, classes=sequence.classes)
-    else:
-        boxes = sequence.boxes
-        if boxes is None:
-            raise InputError(
-                "missing boxes.csv (give --boxes FILE to track from another file)",
-                job.sequence / "boxes.csv",
-            )
+    boxes = _boxes(job, sequence)
+    if job.outputs.video is not None and not (sequence.root / "images").is_dir():
+        raise InputError("--video draws on the sequence's images, and it has no images/",
+                         sequence.root)
     backend = make_backend(sequence, job.backend)
-    out = job.outputs.out
-    out.mkdir(parents=True, exist_ok=True)
-    poses_path = out / "poses.csv"
-    frames = iter_frames(backend, sequence.frames, boxes, path=str(job.boxes or sequence.root))
-    with PoseWriter(poses_path) as writer:
-        min_total = 200 if show_progress else 1 << 62
-        for record in progress(frames, len(sequence.frames), "track", min_total):
-            writer.write_frame(record)
-    result = backend.result()
-    tum = write_tum_files(result.poses, out / "tum")
-    ego = job.backend.ego_poses
-    print(f"raptor track: {sequence.root}" + (f" (ego poses: {ego})" if ego else ""))
-    print(result.summary_text())
-    print(f"wrote {poses_path} ({writer.rows} rows) and {len(tum)} TUM file(s) in {out / 'tum'}")
-    _evaluate(sequence, result.poses, job.outputs)
+    with RunDirectory(job.outputs.out, overwrite=job.outputs.overwrite) as run_dir:
+        interrupted = _track_boxes(job, sequence, boxes, backend, run_dir, show_progress)
+        result = backend.result()
+        tum = _finish_tum(run_dir, result.poses)
+        ego = job.backend.ego_poses
+        print(f"raptor track: {sequence.root}" + (f" (ego poses: {ego})" if ego else ""))
+        print(result.summary_text())
+        print(f"wrote {run_dir.final('poses.csv')} ({len(result.poses.frame)} rows) and "
+              f"{len(tum)} TUM file(s) in {run_dir.final('tum')}")
+        write_bag(job.outputs, result.poses)
+        if interrupted:
+            print(f"raptor track: interrupted after {result.summary.frames} frames; the "
+                  "outputs cover those frames", file=sys.stderr)
+            return 130
+        evaluate_and_report(sequence, result.poses, job.outputs, run_dir)
     return 0
 
 
-def _evaluate(sequence: Sequence | None, poses: PoseTable, outputs: Outputs) -> None:
-    """Print the evaluation table and write metrics.json when the sequence has gt.csv."""
+def _boxes(job: BoxesJob, sequence: Sequence) -> BoxTable:
+    from raptor.io import read_boxes
+
+    if job.boxes is not None:
+        return read_boxes(job.boxes, frames=sequence.frames, classes=sequence.classes)
+    if sequence.boxes is None:
+        raise InputError("missing boxes.csv (give --boxes FILE to track from another file)",
+                         job.sequence / "boxes.csv")
+    return sequence.boxes
+
+
+def _track_boxes(job: BoxesJob, sequence: Sequence, boxes: BoxTable, backend: BoxBackend,
+                 run_dir: RunDirectory, show_progress: bool) -> bool:
+    """Step the back-end through the sequence, streaming poses.csv (and the overlay video);
+    returns whether the run was interrupted. The streamed files are committed either way."""
+    from raptor.cli._common import progress
+    from raptor.pipeline import PoseWriter, iter_frames
+
+    frames = iter_frames(backend, sequence.frames, boxes, path=str(job.boxes or sequence.root))
+    overlay = _BoxOverlay(sequence, boxes, job.outputs, run_dir) if job.outputs.video else None
+    interrupted = False
+    try:
+        with PoseWriter(run_dir.partial("poses.csv")) as writer:
+            min_total = 200 if show_progress else 1 << 62
+            for record in progress(frames, len(sequence.frames), "track", min_total):
+                writer.write_frame(record)
+                if overlay is not None:
+                    overlay.write(record)
+    except KeyboardInterrupt:
+        interrupted = True
+    if overlay is not None:
+        overlay.close()
+    run_dir.commit("poses.csv")
+    return interrupted
+
+
+class _BoxOverlay:
+    """The overlay video of a boxes-mode run: each frame's estimates and recorded boxes drawn
+    on the sequence's image."""
+
+    def __init__(self, sequence: Sequence, boxes: BoxTable, outputs: Outputs,
+                 run_dir: RunDirectory) -> None:
+        from raptor.pipeline import group_boxes
+        from raptor.pipeline.sinks import OverlaySink
+        from raptor.pipeline.sources import SequenceSource
+
+        assert outputs.video is not None
+        self._frames = iter(SequenceSource(sequence.root))
+        self._boxes = group_boxes(boxes)
+        self._video = outputs.video
+        self._target = staged_path(outputs.video)
+        self.sink = OverlaySink(sequence.camera, sequence.classes, self._target,
+                                fps=_frame_rate(sequence))
+
+    def write(self, record: FrameRecord) -> None:
+        from raptor.pipeline.loop import LoopFrameResult, LoopMeasurement, Source
+        from raptor.pipeline.track import Outcome
+
+        frame = next(self._frames)
+        outcome = {e.object_id: e.outcome for e in record.estimates}
+        meas = tuple(
+            LoopMeasurement(m.object_id, m.class_name, np.asarray(m.box, float), m.score,
+                            Source.RECORDED, outcome.get(m.object_id) or Outcome.IGNORED,
+                            outcome.get(m.object_id) in (Outcome.ACCEPTED, Outcome.INITIALISED))
+            for m in self._boxes.get(record.frame, ())
+        )
+        self.sink.write(frame, LoopFrameResult(record.frame, record.timestamp, record, meas,
+                                               (), False, {}, (), {}))
+
+    def close(self) -> None:
+        self.sink.close()
+        commit_staged(self._video, self._target)
+
+
+def staged_path(path: Path) -> Path:
+    """Where an output file the user named is written until complete: its partial name."""
+    from raptor.pipeline.outdir import partial_name
+
+    return path.with_name(partial_name(path.name))
+
+
+def commit_staged(path: Path, staged: Path) -> None:
+    """Rename a complete staged output to the name the user gave."""
+    import os
+
+    if staged.exists():
+        os.replace(staged, path)
+
+
+def _frame_rate(sequence: Sequence) -> float:
+    ts = sequence.frames.timestamp
+    if len(ts) > 1:
+        return float(1.0 / max(float(sys.float_info.epsilon), float(ts[1] - ts[0])))
+    return 30.0
+
+
+def _finish_tum(run_dir: RunDirectory, poses: PoseTable) -> dict[int, Path]:
+    from raptor.pipeline import write_tum_files
+
+    written = write_tum_files(poses, run_dir.partial("tum"))
+    run_dir.commit("tum")
+    return {oid: run_dir.final("tum") / p.name for oid, p in written.items()}
+
+
+def write_bag(outputs: Outputs, poses: PoseTable) -> None:
+    """The poses as a bag (``--bag-out``), written under its partial name and renamed."""
+    if outputs.bag_out is None:
+        return
+    import os
+    import shutil
+
+    from raptor.pipeline.rosbag import write_pose_bag
+
+    staged = staged_path(outputs.bag_out)
+    topics = write_pose_bag(staged, poses)
+    if outputs.bag_out.is_dir():
+        shutil.rmtree(outputs.bag_out)
+    os.replace(staged, outputs.bag_out)
+    print(f"wrote {outputs.bag_out} ({', '.join(topics.values()) or 'no poses'})")
+
+
+def evaluate_and_report(sequence: Sequence | None, poses: PoseTable, outputs: Outputs,
+                        run_dir: RunDirectory) -> None:
+    """Print the evaluation table and write metrics.json, errors.csv and the CDF plots when the
+    sequence has gt.csv."""
     if not outputs.evaluate or sequence is None or sequence.gt is None:
         return
     from raptor.eval import EvalConfig, evaluate, format_table, write_report
@@ -290,115 +426,6 @@ def _evaluate(sequence: Sequence | None, poses: PoseTable, outputs: Outputs) -> 
     report = evaluate(sequence, poses, EvalConfig(symmetric_classes=dict(outputs.symmetric)))
     print()
     print(format_table(report))
-    written = write_report(report, outputs.out)
-    print(f"wrote {outputs.out / 'metrics.json'} and {len(written)} report file(s)")
-
-
-# ------------------------------------------------------------------------------ image loop
-
-
-def run_images(job: ImageJob, *, show_progress: bool = True) -> int:
-    """The image-loop path of ``raptor track``: open the input, choose the detector, run the
-    loop with its sinks, then write and print the results."""
-    from raptor.cli._common import progress
-    from raptor.pipeline.loop import ImageLoop
-    from raptor.pipeline.sources import SequenceSource, open_source
-
-    source = open_source(
-        job.source, camera_yaml=job.camera, image_topic=job.image_topic,
-        camera_info_topic=job.camera_info_topic, fps=job.fps,
-    )
-    seq = source.sequence if isinstance(source, SequenceSource) else None
-    classes = _classes(seq, job.objects)
-    init = seq.init if seq is not None else None
-    if job.loop.protocol and init is None:
-        raise InputError("--protocol starts from init.csv, which the input does not have")
-    detector, det_text = None, "none (protocol mode)"
-    if not job.loop.protocol:
-        detector, det_text = _detector(job, seq)
-    use_init = job.loop.protocol or job.loop.backend.use_init is not False
-    loop = ImageLoop(source.camera, classes, job.loop, detector, init=init if use_init else None)
-    sinks, overlay = _sinks(job.outputs, source.camera, classes, seq)
-    ego = job.loop.backend.ego_poses
-    print(f"input: {source.description}; detector: {det_text}; tracker: {job.loop.tracker}"
-          + (f"; ego poses: {ego}" if ego else ""), flush=True)
-    total = source.length
-    min_total = 100 if show_progress else 1 << 62
-    try:
-        result = loop.run(source, sinks,
-                          progress=lambda frames: progress(frames, total, "track", min_total))
-    finally:
-        source.close()
-    _report_images(job.outputs, result, loop, overlay)
-    _evaluate(seq, result.poses, job.outputs)
-    return 0
-
-
-def _classes(seq: Sequence | None, objects: Path | None) -> dict[str, ObjectClass]:
-    """The object library: the sequence's objects.yaml (updated by ``--objects``), else
-    ``--objects`` or the built-in classes."""
-    from raptor.objects import builtin_classes, load_objects
-
-    if seq is not None:
-        classes = dict(seq.classes)
-        if objects is not None:
-            classes.update(load_objects(objects))
-        return classes
-    return dict(load_objects(objects)) if objects else dict(builtin_classes())
-
-
-def _detector(job: ImageJob, seq: Sequence | None) -> tuple[Detector, str]:
-    """The loop's detector (:func:`~raptor.pipeline.detector_choice.choose_detector`); an
-    oracle standing in for the requested model is announced in a banner."""
-    from raptor.pipeline.detector_choice import choose_detector, rendered_root
-
-    choice = choose_detector(job.detector, rendered_root(job.source,
-                                                         None if seq is None else seq.root))
-    if choice.fallback is not None:
-        banner = "!" * 78
-        print(f"{banner}\n!! {choice.fallback}:\n!! FALLING BACK TO THE ORACLE DETECTOR "
-              "(ground-truth boxes of gt_boxes.csv).\n!! Detection quality is NOT being "
-              f"measured in this run.\n{banner}", flush=True)
-    return choice.detector, choice.description
-
-
-def _sinks(outputs: Outputs, camera: Camera, classes: dict[str, ObjectClass],
-           seq: Sequence | None) -> tuple[list[LoopSink], OverlaySink | None]:
-    """poses.csv and boxes.csv sinks, and the overlay (video and / or window) when asked."""
-    from raptor.pipeline.sinks import BoxCsvSink, OverlaySink, PoseCsvSink
-
-    out = outputs.out
-    out.mkdir(parents=True, exist_ok=True)
-    sinks: list[LoopSink] = [PoseCsvSink(out / "poses.csv"), BoxCsvSink(out / "boxes.csv")]
-    if outputs.video is None and not outputs.show:
-        return sinks, None
-    rate = 30.0
-    if seq is not None and len(seq.frames.timestamp) > 1:
-        rate = float(1.0 / max(float(sys.float_info.epsilon),
-                               float(seq.frames.timestamp[1] - seq.frames.timestamp[0])))
-    overlay = OverlaySink(camera, classes, outputs.video, fps=rate, show=outputs.show)
-    sinks.append(overlay)
-    return sinks, overlay
-
-
-def _report_images(outputs: Outputs, result: LoopResult, loop: ImageLoop,
-                   overlay: OverlaySink | None) -> None:
-    """Write tum/ (and the bag), then print the summary and the per-stage timing."""
-    from raptor.pipeline import write_tum_files
-
-    out = outputs.out
-    tum = write_tum_files(result.poses, out / "tum")
-    print(result.summary.text())
-    print(f"wrote {out / 'poses.csv'}, {out / 'boxes.csv'} and {len(tum)} TUM file(s) in "
-          f"{out / 'tum'}")
-    if overlay is not None and overlay.path is not None:
-        print(f"wrote the overlay video {overlay.path}")
-    if outputs.bag_out is not None:
-        from raptor.pipeline.rosbag import write_pose_bag
-
-        topics = write_pose_bag(outputs.bag_out, result.poses)
-        print(f"wrote {outputs.bag_out} ({', '.join(topics.values()) or 'no poses'})")
-    print()
-    print("time per stage:")
-    print(loop.timer.format_breakdown(result.summary.frames, result.wall_s))
-    print(f"frame rate: {result.frame_rate:.1f} frames/s end to end")
+    write_report(report, run_dir.partial("report"))
+    written = run_dir.commit_contents("report")
+    print(f"wrote {run_dir.final('metrics.json')} and {len(written)} report file(s)")

@@ -91,6 +91,7 @@ class Source(StrEnum):
 
     DETECTOR = "detector"  #: a detection: the tracker was (re-)started on it
     TRACKER = "tracker"  #: the tracker's box on a running track
+    RECORDED = "recorded"  #: a recorded box (boxes mode), drawn on an overlay
 
 
 class Mode(StrEnum):

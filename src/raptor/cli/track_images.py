@@ -1,0 +1,237 @@
+"""``raptor track`` on images: the whole image loop on a sequence, an image folder, a video, a
+camera or a ROS bag (the parser and boxes mode are in :mod:`raptor.cli.track`)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from raptor.cli.track import (
+    Outputs,
+    backend_from_args,
+    commit_staged,
+    evaluate_and_report,
+    outputs_from_args,
+    staged_path,
+    write_bag,
+)
+from raptor.errors import InputError
+
+if TYPE_CHECKING:
+    from raptor.camera import Camera
+    from raptor.frontend.detect import Detector
+    from raptor.io import PoseTable, Sequence
+    from raptor.objects import ObjectClass
+    from raptor.pipeline import LoopConfig, LoopResult, LoopSink
+    from raptor.pipeline.loop import ImageLoop
+    from raptor.pipeline.outdir import RunDirectory
+    from raptor.pipeline.sinks import OverlaySink
+    from raptor.pipeline.sources import FrameSource
+
+
+@dataclasses.dataclass(frozen=True)
+class ImageJob:
+    """``raptor track`` on images: the input, how to read it, the detector and the loop."""
+
+    source: str
+    loop: LoopConfig
+    outputs: Outputs
+    detector: str = "default"
+    camera: Path | None = None
+    objects: Path | None = None
+    image_topic: str | None = None
+    camera_info_topic: str | None = None
+    fps: float | None = None
+
+
+def image_job(args: argparse.Namespace) -> ImageJob:
+    """The image-loop job of a ``raptor track`` command line (unset options take the loop's
+    defaults)."""
+    from raptor.frontend.detect.checks import DetectionCheckConfig
+    from raptor.pipeline import LoopConfig
+
+    base = LoopConfig()
+    checks = DetectionCheckConfig()
+    if args.min_confidence is not None:
+        checks = dataclasses.replace(checks, min_score=args.min_confidence)
+    classes = None
+    if args.classes:
+        classes = tuple(c.strip() for c in args.classes.split(",") if c.strip())
+    loop = LoopConfig(
+        backend=backend_from_args(args, image_loop=True),
+        tracker=args.tracker or base.tracker, checks=checks,
+        redetect_period_s=base.redetect_period_s if args.redetect is None else args.redetect,
+        tracker_min_score=base.tracker_min_score if args.min_score is None else args.min_score,
+        protocol=bool(args.protocol), classes_of_interest=classes,
+        max_tracks_per_class=args.max_per_class,
+    )
+    return ImageJob(
+        source=str(args.sequence), loop=loop, outputs=outputs_from_args(args),
+        detector=args.detector or "default", camera=args.camera, objects=args.objects,
+        image_topic=args.image_topic, camera_info_topic=args.camera_info_topic, fps=args.fps,
+    )
+
+
+def check_source_flags(job: ImageJob, source: FrameSource) -> None:
+    """Refuse input options that the opened input does not use.
+
+    Raises:
+        InputError: naming the option and why it does not apply.
+    """
+    from raptor.pipeline.sources import FolderSource, SequenceSource, VideoSource
+
+    is_seq = isinstance(source, SequenceSource)
+    is_bag = type(source).__name__ == "BagSource"
+    if is_seq and job.camera is not None:
+        raise InputError("--camera does not apply: the sequence has its own camera.yaml")
+    if is_seq and job.fps is not None:
+        raise InputError("--fps does not apply: the sequence's frames.csv has the timing")
+    if is_bag and job.fps is not None:
+        raise InputError("--fps does not apply: the bag's messages carry their stamps")
+    if is_bag and job.camera is not None and job.camera_info_topic is not None:
+        raise InputError("--camera and --camera-info-topic both give the camera: use one")
+    topics = [f for f, v in (("--image-topic", job.image_topic),
+                             ("--camera-info-topic", job.camera_info_topic)) if v is not None]
+    if topics and not is_bag:
+        kind = ("a sequence" if is_seq else "a video" if isinstance(source, VideoSource)
+                else "an image folder" if isinstance(source, FolderSource) else "a camera")
+        raise InputError(f"{', '.join(topics)} only apply to bags, and the input is {kind}")
+
+
+def run_images(job: ImageJob, *, show_progress: bool = True) -> int:
+    """The image-loop path of ``raptor track``: open the input, choose the detector, run the
+    loop with its sinks, then write and print the results. Interrupted (Ctrl-C, SIGTERM), it
+    finishes the outputs of the frames done."""
+    from raptor.pipeline.loop import ImageLoop
+    from raptor.pipeline.outdir import RunDirectory
+    from raptor.pipeline.sources import SequenceSource, open_source
+
+    source = open_source(
+        job.source, camera_yaml=job.camera, image_topic=job.image_topic,
+        camera_info_topic=job.camera_info_topic, fps=job.fps,
+    )
+    try:
+        check_source_flags(job, source)
+        seq = source.sequence if isinstance(source, SequenceSource) else None
+        classes = _classes(seq, job.objects)
+        init = seq.init if seq is not None else None
+        if job.loop.protocol and init is None:
+            raise InputError("--protocol starts from init.csv, which the input does not have")
+        detector, det_text = None, "none (protocol mode)"
+        if not job.loop.protocol:
+            detector, det_text = _detector(job, seq)
+        use_init = job.loop.protocol or job.loop.backend.use_init is not False
+        loop = ImageLoop(source.camera, classes, job.loop, detector,
+                         init=init if use_init else None)
+        with RunDirectory(job.outputs.out, overwrite=job.outputs.overwrite) as run_dir:
+            return _run_loop(job, loop, source, run_dir, seq, det_text, show_progress)
+    finally:
+        source.close()
+
+
+def _run_loop(job: ImageJob, loop: ImageLoop, source: FrameSource, run_dir: RunDirectory,
+              seq: Sequence | None, det_text: str, show_progress: bool) -> int:
+    from raptor.cli._common import progress
+    from raptor.io import read_poses
+
+    sinks, overlay = _sinks(job.outputs, run_dir, source.camera, loop.classes, seq)
+    ego = job.loop.backend.ego_poses
+    print(f"input: {source.description}; detector: {det_text}; tracker: {job.loop.tracker}"
+          + (f"; ego poses: {ego}" if ego else ""), flush=True)
+    total = source.length
+    min_total = 100 if show_progress else 1 << 62
+    result = None
+    try:
+        result = loop.run(source, sinks,
+                          progress=lambda frames: progress(frames, total, "track", min_total))
+    except KeyboardInterrupt:
+        pass  # the sinks are closed: finish the outputs of the frames done
+    for name in ("poses.csv", "boxes.csv"):
+        run_dir.commit(name)
+    if overlay is not None and overlay.path is not None and job.outputs.video is not None:
+        commit_staged(job.outputs.video, overlay.path)
+    if result is None:
+        poses = read_poses(run_dir.final("poses.csv"))
+        _finish(job.outputs, run_dir, poses)
+        print(f"raptor track: interrupted after {len(set(poses.frame.tolist()))} frames; the "
+              "outputs cover those frames", file=sys.stderr)
+        return 130
+    _finish(job.outputs, run_dir, result.poses)
+    _report(result, loop, overlay, job.outputs)
+    evaluate_and_report(seq, result.poses, job.outputs, run_dir)
+    return 0
+
+
+def _finish(outputs: Outputs, run_dir: RunDirectory, poses: PoseTable) -> None:
+    from raptor.pipeline import write_tum_files
+
+    write_tum_files(poses, run_dir.partial("tum"))
+    run_dir.commit("tum")
+    write_bag(outputs, poses)
+
+
+def _classes(seq: Sequence | None, objects: Path | None) -> dict[str, ObjectClass]:
+    """The object library: the sequence's objects.yaml (updated by ``--objects``), else
+    ``--objects`` or the built-in classes."""
+    from raptor.objects import builtin_classes, load_objects
+
+    if seq is not None:
+        classes = dict(seq.classes)
+        if objects is not None:
+            classes.update(load_objects(objects))
+        return classes
+    return dict(load_objects(objects)) if objects else dict(builtin_classes())
+
+
+def _detector(job: ImageJob, seq: Sequence | None) -> tuple[Detector, str]:
+    """The loop's detector (:func:`~raptor.pipeline.detector_choice.choose_detector`); an
+    oracle standing in for the requested model is announced in a banner."""
+    from raptor.pipeline.detector_choice import choose_detector, rendered_root
+
+    choice = choose_detector(job.detector, rendered_root(job.source,
+                                                         None if seq is None else seq.root))
+    if choice.fallback is not None:
+        banner = "!" * 78
+        print(f"{banner}\n!! {choice.fallback}:\n!! FALLING BACK TO THE ORACLE DETECTOR "
+              "(ground-truth boxes of gt_boxes.csv).\n!! Detection quality is NOT being "
+              f"measured in this run.\n{banner}", flush=True)
+    return choice.detector, choice.description
+
+
+def _sinks(outputs: Outputs, run_dir: RunDirectory, camera: Camera,
+           classes: dict[str, ObjectClass], seq: Sequence | None
+           ) -> tuple[list[LoopSink], OverlaySink | None]:
+    """poses.csv and boxes.csv sinks (under their partial names), and the overlay (video under
+    its partial name, and / or a window) when asked."""
+    from raptor.pipeline.sinks import BoxCsvSink, OverlaySink, PoseCsvSink
+
+    sinks: list[LoopSink] = [PoseCsvSink(run_dir.partial("poses.csv")),
+                             BoxCsvSink(run_dir.partial("boxes.csv"))]
+    if outputs.video is None and not outputs.show:
+        return sinks, None
+    rate = 30.0
+    if seq is not None and len(seq.frames.timestamp) > 1:
+        rate = float(1.0 / max(float(sys.float_info.epsilon),
+                               float(seq.frames.timestamp[1] - seq.frames.timestamp[0])))
+    video = None if outputs.video is None else staged_path(outputs.video)
+    overlay = OverlaySink(camera, classes, video, fps=rate, show=outputs.show)
+    sinks.append(overlay)
+    return sinks, overlay
+
+
+def _report(result: LoopResult, loop: ImageLoop, overlay: OverlaySink | None,
+            outputs: Outputs) -> None:
+    """Print the summary, what was written and the per-stage timing."""
+    out = outputs.out
+    print(result.summary.text())
+    print(f"wrote {out / 'poses.csv'}, {out / 'boxes.csv'} and the TUM file(s) in "
+          f"{out / 'tum'}")
+    if overlay is not None and outputs.video is not None:
+        print(f"wrote the overlay video {outputs.video}")
+    print()
+    print("time per stage:")
+    print(loop.timer.format_breakdown(result.summary.frames, result.wall_s))
+    print(f"frame rate: {result.frame_rate:.1f} frames/s end to end")
