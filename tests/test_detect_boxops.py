@@ -83,6 +83,46 @@ def test_box_iou_hand_values() -> None:
     np.testing.assert_allclose(box_iou(ai, bi, inclusive=True), [[50 / 150]])
 
 
+def _scalar_iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Continuous-coordinate IoU of two boxes written with scalar max/min (the image loop's
+    drift and overlap tests): ``max(0, ...)`` overlap and areas, 0 when the union is 0."""
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = max(0.0, a[2] - a[0]) * max(0.0, a[3] - a[1]) + max(0.0, b[2] - b[0]) * max(
+        0.0, b[3] - b[1]
+    ) - inter
+    return float(inter / union) if union > 0 else 0.0
+
+
+def test_box_iou_of_two_boxes_is_the_scalar_iou_to_the_bit() -> None:
+    """``float(box_iou(a, b)[0, 0])`` of two (4,) boxes equals the scalar formula bit for bit:
+    random boxes, touching, disjoint, contained, zero-area and inverted ones."""
+    rng = np.random.default_rng(7)
+    pairs = []
+    for _ in range(20000):
+        a = rng.uniform(-50, 700, 4)
+        a[2:] = a[:2] + rng.uniform(-5, 300, 2)
+        b = a + rng.normal(0.0, 30.0, 4) if rng.random() < 0.7 else rng.uniform(-50, 700, 4)
+        pairs.append((a, b))
+    sq = np.array([0.0, 0.0, 10.0, 10.0])
+    pairs += [
+        (sq, np.array([10.0, 0.0, 20.0, 10.0])),  # touching
+        (sq, np.array([30.0, 30.0, 40.0, 40.0])),  # disjoint
+        (sq, np.array([2.0, 2.0, 3.0, 3.0])),  # contained
+        (sq, sq.copy()),
+        (np.array([5.0, 5.0, 5.0, 5.0]), np.array([5.0, 5.0, 5.0, 5.0])),  # zero union
+        (np.array([5.0, 5.0, 5.0, 9.0]), sq),  # zero area
+        (np.array([9.0, 9.0, 1.0, 1.0]), sq),  # inverted
+    ]
+    for a, b in pairs:
+        got = float(box_iou(a, b)[0, 0])
+        want = _scalar_iou(a, b)
+        assert np.float64(got).tobytes() == np.float64(want).tobytes() or got == want == 0.0, (
+            a, b, got, want,
+        )
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_nms_matches_opencv(seed: int) -> None:
     rng = np.random.default_rng(seed)

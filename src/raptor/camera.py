@@ -32,6 +32,7 @@ A dump of a ROS ``sensor_msgs/CameraInfo`` message (``width``, ``height``, ``K``
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -387,6 +388,10 @@ def _matrix_values(node: yaml.Node, path: Path, key: str) -> tuple[list[float], 
     return as_float_list(node, path, key), node
 
 
+#: ``pick(*names)``: the first of the keys ``names`` that the file gives (not null), and its node.
+_Pick = Callable[..., tuple[str, yaml.Node] | None]
+
+
 def load_camera(path: str | Path) -> Camera:
     """Read a camera.yaml (OpenCV calibration / ROS camera_info keys) or a ROS CameraInfo dump.
 
@@ -407,7 +412,14 @@ def load_camera(path: str | Path) -> Camera:
                 return name, fields[name][1]
         return None
 
-    # --- size
+    width, height = _image_size(pick, root, p)
+    K = _camera_matrix(pick, root, p)
+    dist = _distortion(pick, p)
+    return Camera(K=K, dist=dist, width=width, height=height)
+
+
+def _image_size(pick: _Pick, root: yaml.Node, p: Path) -> tuple[int, int]:
+    """camera.yaml's image width and height (positive integers)."""
     size: list[int] = []
     for names, label in (
         (("image_width", "width"), "image width"),
@@ -426,9 +438,12 @@ def load_camera(path: str | Path) -> Camera:
         if value <= 0:
             raise InputError(f"{name} must be positive, got {value}", p, line_of(node))
         size.append(value)
-    width, height = size
+    return size[0], size[1]
 
-    # --- camera matrix
+
+def _camera_matrix(pick: _Pick, root: yaml.Node, p: Path) -> np.ndarray:
+    """camera.yaml's (3, 3) camera matrix: positive focal lengths, ``[fx, s, cx, 0, fy, cy, 0, 0,
+    1]``."""
     found = pick("camera_matrix", "K", "k")
     if found is None:
         raise InputError(
@@ -457,8 +472,11 @@ def load_camera(path: str | Path) -> Camera:
             p,
             line_of(k_node),
         )
+    return K
 
-    # --- distortion
+
+def _distortion(pick: _Pick, p: Path) -> np.ndarray:
+    """camera.yaml's plumb_bob coefficients ``(5,)`` [k1, k2, p1, p2, k3] (zeros when absent)."""
     model_found = pick("distortion_model")
     if model_found is not None:
         model = scalar_text(model_found[1], p, "distortion_model").strip()
@@ -489,7 +507,7 @@ def load_camera(path: str | Path) -> Camera:
                 line_of(d_node),
             )
         dist[:n] = d_values
-    return Camera(K=K, dist=dist, width=width, height=height)
+    return dist
 
 
 def save_camera(camera: Camera, path: str | Path) -> None:

@@ -460,39 +460,12 @@ def _parse_class(
     bases: Mapping[str, ObjectClass] | None,
 ) -> ObjectClass:
     where = f"class {name!r}"
-    if not _NAME_RE.match(name):
-        raise InputError(
-            f"bad class name {name!r}: use letters, digits, '_', '.', '-'", path, line_of(key_node)
-        )
-    if is_null(body):
-        raise InputError(f"{where} is empty: give it a size or vertices", path, line_of(key_node))
-    items: dict[str, tuple[yaml.Node, yaml.Node]] = {}
-    for key, kn, vn in mapping_items(body, path, where):
-        if key not in _CLASS_KEYS or (key == "base" and bases is None):
-            allowed = [k for k in _CLASS_KEYS if k != "base" or bases is not None]
-            raise InputError(
-                f"{where}: unknown key {key!r} (expected one of {', '.join(allowed)})",
-                path,
-                line_of(kn),
-            )
-        items[key] = (kn, vn)
+    items = _class_items(name, key_node, body, path, bases, where)
 
     def value(key: str) -> yaml.Node | None:
         return items[key][1] if key in items else None
 
-    base: ObjectClass | None = None
-    if (node := value("base")) is not None:
-        assert bases is not None
-        base_name = scalar_text(node, path, f"{where}: base").strip()
-        if base_name not in bases:
-            raise InputError(
-                f"{where}: unknown base class {base_name!r} (built-in classes: "
-                f"{', '.join(sorted(bases))})",
-                path,
-                line_of(node),
-            )
-        base = bases[base_name]
-
+    base = _parse_base(value("base"), path, where, bases)
     size_node, vert_node = value("size"), value("vertices")
     if size_node is not None and vert_node is not None:
         raise InputError(
@@ -513,19 +486,7 @@ def _parse_class(
     up = base.up if base is not None else None
     if (node := value("up")) is not None:
         up = _parse_up(node, path, where)
-
-    if size_node is not None:
-        size = _parse_size(size_node, path, where)
-        points = points_from_size(size, symmetry)
-    elif vert_node is not None:
-        points = _parse_vertices(vert_node, path, where)
-        ext = points.max(axis=0) - points.min(axis=0)
-        size = (float(ext[0]), float(ext[1]), float(ext[2]))
-    else:
-        assert base is not None
-        size = base.size
-        points = points_from_size(size, symmetry) if base.from_size_points else base.points
-
+    size, points = _class_points(size_node, vert_node, base, symmetry, path, where)
     dynamics = base.dynamics if base is not None else "constant_velocity"
     if (node := value("dynamics")) is not None:
         dynamics = scalar_text(node, path, f"{where}: dynamics").strip()
@@ -541,14 +502,7 @@ def _parse_class(
         aspect = _parse_aspect(node, path, where)
     mesh = base.mesh if base is not None else None
     if (node := value("mesh")) is not None:
-        if is_null(node):
-            mesh = None
-        else:
-            text = scalar_text(node, path, f"{where}: mesh").strip()
-            mesh_path = Path(text).expanduser()
-            if not mesh_path.is_absolute():
-                mesh_path = path.parent / mesh_path
-            mesh = str(mesh_path.absolute())
+        mesh = _parse_mesh(node, path, where)
 
     return ObjectClass(
         name=name,
@@ -561,6 +515,85 @@ def _parse_class(
         aspect_ratio=aspect,
         mesh=mesh,
     )
+
+
+def _class_items(
+    name: str,
+    key_node: yaml.Node,
+    body: yaml.Node,
+    path: Path,
+    bases: Mapping[str, ObjectClass] | None,
+    where: str,
+) -> dict[str, tuple[yaml.Node, yaml.Node]]:
+    """A class entry's keys -> (key node, value node), after checking its name and keys."""
+    if not _NAME_RE.match(name):
+        raise InputError(
+            f"bad class name {name!r}: use letters, digits, '_', '.', '-'", path, line_of(key_node)
+        )
+    if is_null(body):
+        raise InputError(f"{where} is empty: give it a size or vertices", path, line_of(key_node))
+    items: dict[str, tuple[yaml.Node, yaml.Node]] = {}
+    for key, kn, vn in mapping_items(body, path, where):
+        if key not in _CLASS_KEYS or (key == "base" and bases is None):
+            allowed = [k for k in _CLASS_KEYS if k != "base" or bases is not None]
+            raise InputError(
+                f"{where}: unknown key {key!r} (expected one of {', '.join(allowed)})",
+                path,
+                line_of(kn),
+            )
+        items[key] = (kn, vn)
+    return items
+
+
+def _parse_base(
+    node: yaml.Node | None, path: Path, where: str, bases: Mapping[str, ObjectClass] | None
+) -> ObjectClass | None:
+    """The class named by ``base:`` (None without the key)."""
+    if node is None:
+        return None
+    assert bases is not None
+    base_name = scalar_text(node, path, f"{where}: base").strip()
+    if base_name not in bases:
+        raise InputError(
+            f"{where}: unknown base class {base_name!r} (built-in classes: "
+            f"{', '.join(sorted(bases))})",
+            path,
+            line_of(node),
+        )
+    return bases[base_name]
+
+
+def _class_points(
+    size_node: yaml.Node | None,
+    vert_node: yaml.Node | None,
+    base: ObjectClass | None,
+    symmetry: str | None,
+    path: Path,
+    where: str,
+) -> tuple[tuple[float, float, float], np.ndarray]:
+    """The class's size and points: from ``size`` (points generated for ``symmetry``), from
+    ``vertices`` (size = their extent), or from the base class."""
+    if size_node is not None:
+        size = _parse_size(size_node, path, where)
+        return size, points_from_size(size, symmetry)
+    if vert_node is not None:
+        points = _parse_vertices(vert_node, path, where)
+        ext = points.max(axis=0) - points.min(axis=0)
+        return (float(ext[0]), float(ext[1]), float(ext[2])), points
+    assert base is not None
+    size = base.size
+    return size, points_from_size(size, symmetry) if base.from_size_points else base.points
+
+
+def _parse_mesh(node: yaml.Node, path: Path, where: str) -> str | None:
+    """``mesh:`` as an absolute path (relative to the objects file's folder); None for null."""
+    if is_null(node):
+        return None
+    text = scalar_text(node, path, f"{where}: mesh").strip()
+    mesh_path = Path(text).expanduser()
+    if not mesh_path.is_absolute():
+        mesh_path = path.parent / mesh_path
+    return str(mesh_path.absolute())
 
 
 def _parse_objects_file(

@@ -24,7 +24,9 @@ import numpy as np
 
 from raptor.errors import InputError
 from raptor.frontend.detect import Detection, Detector, DetectorConfig, register_detector
-from raptor.io import read_gt_boxes
+from raptor.frontend.detect.boxops import box_iou
+from raptor.io import load_sequence, read_gt_boxes
+from raptor.pipeline.frames import read_image
 
 __all__ = ["ORACLE_NAME", "DetectorProbe", "OracleDetector", "oracle_detector", "probe_detector"]
 
@@ -104,18 +106,6 @@ class DetectorProbe:
     iou: float
 
 
-def _iou_xyxy(a: np.ndarray, b: np.ndarray) -> float:
-    """IoU of two inclusive pixel boxes ``[x0, y0, x1, y1]``."""
-    iw = min(a[2], b[2]) - max(a[0], b[0]) + 1.0
-    ih = min(a[3], b[3]) - max(a[1], b[1]) + 1.0
-    if iw <= 0 or ih <= 0:
-        return 0.0
-    inter = iw * ih
-    area_a = (a[2] - a[0] + 1.0) * (a[3] - a[1] + 1.0)
-    area_b = (b[2] - b[0] + 1.0) * (b[3] - b[1] + 1.0)
-    return float(inter / (area_a + area_b - inter))
-
-
 def probe_detector(
     detector: Detector,
     sequence_root: str | Path,
@@ -131,9 +121,6 @@ def probe_detector(
     Raises:
         InputError: the sequence has no gt_boxes.csv or images.
     """
-    from raptor.io import load_sequence
-    from raptor.pipeline.sources import read_image
-
     root = Path(sequence_root)
     path = root / "gt_boxes.csv"
     if not path.is_file():
@@ -156,9 +143,10 @@ def probe_detector(
         set_frame = getattr(detector, "set_frame", None)
         if callable(set_frame):  # as the loop does (the oracle needs it)
             set_frame(f, float(seq.frames.timestamp[f]) if f < len(seq.frames.timestamp) else 0.0)
-        cls, gt = str(table.class_name[i]), np.asarray(table.aabb[i], float)
-        if any(d.class_name == cls and _iou_xyxy(np.asarray(d.box_xyxy, float), gt) >= iou
-               for d in detector.detect(image)):
+        cls = str(table.class_name[i])
+        boxes = np.asarray([d.box_xyxy for d in detector.detect(image) if d.class_name == cls],
+                           float)
+        if boxes.size and np.any(box_iou(boxes, table.aabb[i], inclusive=True) >= iou):
             found += 1
     return DetectorProbe(frames, found, found / frames if frames else float("nan"), iou)
 

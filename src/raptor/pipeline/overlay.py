@@ -55,6 +55,7 @@ BOX_EDGES: np.ndarray = np.array(
 )
 _EDGE_SAMPLES = 12  # polyline segments per edge when the camera has distortion
 _COORD_LIMIT = 1e5  # pixel coordinates are clipped to this before int conversion
+_FONT = cv2.FONT_HERSHEY_SIMPLEX
 
 
 def bbox_corners(size: Sequence[float] | np.ndarray) -> np.ndarray:
@@ -258,64 +259,80 @@ def draw_overlay(
         out = cv2.cvtColor(out, cv2.COLOR_GRAY2BGR)
     lt = cv2.LINE_AA if st.antialias else cv2.LINE_8
     th = max(1, int(st.thickness))
-    font = cv2.FONT_HERSHEY_SIMPLEX
     for item in tracks:
-        color = st.color(item.status)
-        anchor: np.ndarray | None = None
-        has_pose = (
-            item.p_cam_obj is not None
-            and item.q_cam_obj is not None
-            and bool(np.all(np.isfinite(item.p_cam_obj)))
-            and bool(np.all(np.isfinite(item.q_cam_obj)))
-        )
-        if item.predicted_box is not None and np.all(np.isfinite(item.predicted_box)):
-            a, b = _dashed(*_box_segments(item.predicted_box))
-            _draw_segments(out, a, b, st.predicted_color, 1, lt)
-            if item.box_cov is not None:
-                S = np.asarray(item.box_cov, dtype=np.float64)[:2, :2]
-                _draw_ellipse(out, np.asarray(item.predicted_box)[:2], S, st.sigma,
-                              st.uncertainty_color, 1, lt)
-        if item.box is not None and np.all(np.isfinite(item.box)):
-            a, b = _box_segments(item.box)
-            _draw_segments(out, a, b, st.box_color, th, lt)
-            anchor = a[np.argmin(a[:, 1])]
-        if has_pose:
-            assert item.p_cam_obj is not None and item.q_cam_obj is not None
-            p = np.asarray(item.p_cam_obj, dtype=np.float64).reshape(3)
-            q = np.asarray(item.q_cam_obj, dtype=np.float64).reshape(4)
-            if item.size is not None:
-                a, b = _project_edges(camera, p, q, item.size)
-                _draw_segments(out, a, b, color, th, lt)
-                ends = np.concatenate([a, b])
-                ends = ends[np.isfinite(ends).all(axis=1)]
-                if ends.size:
-                    anchor = ends[np.argmin(ends[:, 1])]
-            if item.points_obj is not None:
-                uv = camera.project(transform_points(p, q, np.asarray(item.points_obj)))
-                ok = camera.in_image(uv)
-                for u, v in np.rint(uv[ok]).astype(np.int64):
-                    cv2.circle(out, (int(u), int(v)), max(1, th), st.points_color, -1, lt)
-            if item.position_cov is not None and p[2] > 0:
-                uv0, cov_uv = projected_position_cov(camera, p, item.position_cov)
-                _draw_ellipse(out, uv0, cov_uv, st.sigma, st.uncertainty_color, th, lt)
-                if anchor is None:
-                    anchor = uv0
-        label = f"{item.class_name} #{item.object_id} {item.status}"
-        if item.score is not None:
-            label += f" {item.score:.2f}"
-        if item.box_source:
-            label += f" [{item.box_source}]"
-        if anchor is None or not np.all(np.isfinite(anchor)):
-            continue  # nothing of this object is drawn: no label either
-        h, w = out.shape[:2]
-        x = int(np.clip(anchor[0], 0, max(0, w - 10)))
-        y = int(np.clip(anchor[1] - 6, 12, max(12, h - 2)))
-        cv2.putText(out, label, (x, y), font, st.font_scale, (0, 0, 0), th + 2, lt)
-        cv2.putText(out, label, (x, y), font, st.font_scale, color, max(1, th - 1), lt)
+        _draw_track(out, camera, item, st, th, lt)
     if text:
-        cv2.putText(out, text, (8, 20), font, st.font_scale, (0, 0, 0), th + 2, lt)
-        cv2.putText(out, text, (8, 20), font, st.font_scale, (255, 255, 255), max(1, th - 1), lt)
+        cv2.putText(out, text, (8, 20), _FONT, st.font_scale, (0, 0, 0), th + 2, lt)
+        cv2.putText(out, text, (8, 20), _FONT, st.font_scale, (255, 255, 255), max(1, th - 1), lt)
     return out
+
+
+def _draw_track(
+    out: np.ndarray, camera: Camera, item: OverlayItem, st: OverlayStyle, th: int, lt: int
+) -> None:
+    """One object: predicted box and its uncertainty, measured box, pose, label."""
+    color = st.color(item.status)
+    anchor: np.ndarray | None = None
+    has_pose = (
+        item.p_cam_obj is not None
+        and item.q_cam_obj is not None
+        and bool(np.all(np.isfinite(item.p_cam_obj)))
+        and bool(np.all(np.isfinite(item.q_cam_obj)))
+    )
+    if item.predicted_box is not None and np.all(np.isfinite(item.predicted_box)):
+        a, b = _dashed(*_box_segments(item.predicted_box))
+        _draw_segments(out, a, b, st.predicted_color, 1, lt)
+        if item.box_cov is not None:
+            S = np.asarray(item.box_cov, dtype=np.float64)[:2, :2]
+            _draw_ellipse(out, np.asarray(item.predicted_box)[:2], S, st.sigma,
+                          st.uncertainty_color, 1, lt)
+    if item.box is not None and np.all(np.isfinite(item.box)):
+        a, b = _box_segments(item.box)
+        _draw_segments(out, a, b, st.box_color, th, lt)
+        anchor = a[np.argmin(a[:, 1])]
+    if has_pose:
+        anchor = _draw_pose(out, camera, item, color, st, th, lt, anchor)
+    label = f"{item.class_name} #{item.object_id} {item.status}"
+    if item.score is not None:
+        label += f" {item.score:.2f}"
+    if item.box_source:
+        label += f" [{item.box_source}]"
+    if anchor is None or not np.all(np.isfinite(anchor)):
+        return  # nothing of this object is drawn: no label either
+    h, w = out.shape[:2]
+    x = int(np.clip(anchor[0], 0, max(0, w - 10)))
+    y = int(np.clip(anchor[1] - 6, 12, max(12, h - 2)))
+    cv2.putText(out, label, (x, y), _FONT, st.font_scale, (0, 0, 0), th + 2, lt)
+    cv2.putText(out, label, (x, y), _FONT, st.font_scale, color, max(1, th - 1), lt)
+
+
+def _draw_pose(
+    out: np.ndarray, camera: Camera, item: OverlayItem, color: Color, st: OverlayStyle, th: int,
+    lt: int, anchor: np.ndarray | None,
+) -> np.ndarray | None:
+    """The pose's bounding box, points and position uncertainty; returns the label anchor (the
+    box's top end point, else ``anchor``, else the projected position)."""
+    assert item.p_cam_obj is not None and item.q_cam_obj is not None
+    p = np.asarray(item.p_cam_obj, dtype=np.float64).reshape(3)
+    q = np.asarray(item.q_cam_obj, dtype=np.float64).reshape(4)
+    if item.size is not None:
+        a, b = _project_edges(camera, p, q, item.size)
+        _draw_segments(out, a, b, color, th, lt)
+        ends = np.concatenate([a, b])
+        ends = ends[np.isfinite(ends).all(axis=1)]
+        if ends.size:
+            anchor = ends[np.argmin(ends[:, 1])]
+    if item.points_obj is not None:
+        uv = camera.project(transform_points(p, q, np.asarray(item.points_obj)))
+        ok = camera.in_image(uv)
+        for u, v in np.rint(uv[ok]).astype(np.int64):
+            cv2.circle(out, (int(u), int(v)), max(1, th), st.points_color, -1, lt)
+    if item.position_cov is not None and p[2] > 0:
+        uv0, cov_uv = projected_position_cov(camera, p, item.position_cov)
+        _draw_ellipse(out, uv0, cov_uv, st.sigma, st.uncertainty_color, th, lt)
+        if anchor is None:
+            anchor = uv0
+    return anchor
 
 
 # ----------------------------------------------------------------------------------- sinks

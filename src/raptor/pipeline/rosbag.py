@@ -26,7 +26,7 @@ import numpy as np
 from raptor.camera import Camera, load_camera
 from raptor.errors import InputError, require
 from raptor.io import PoseTable
-from raptor.pipeline.sources import Frame, _SourceBase, decode_image
+from raptor.pipeline.frames import Frame, SourceBase, decode_image
 
 __all__ = [
     "CAMERA_INFO_TYPE",
@@ -248,7 +248,7 @@ def _pick_topic(
     return ok[0]
 
 
-class BagSource(_SourceBase):
+class BagSource(SourceBase):
     """Frames of an image topic of a ROS 1 or ROS 2 bag.
 
     Args:
@@ -414,12 +414,6 @@ def write_image_bag(
     store = _typestore(version)
     img_type = COMPRESSED_IMAGE_TYPE if compressed else IMAGE_TYPE
     topic = topic or ("/camera/image_raw/compressed" if compressed else "/camera/image_raw")
-    Image = store.types[img_type]
-    Info = store.types[CAMERA_INFO_TYPE]
-    Roi = store.types["sensor_msgs/msg/RegionOfInterest"]
-    K = camera.K.reshape(-1).astype(np.float64)
-    P = np.hstack([camera.K, np.zeros((3, 1))]).reshape(-1)
-    R = np.eye(3).reshape(-1)
     with _writer(p, version, storage) as writer:
         img_conn = writer.add_connection(topic, img_type, typestore=store)
         info_conn = (
@@ -428,45 +422,66 @@ def write_image_bag(
             else None
         )
         for seq, frame in enumerate(frames):
-            image = np.asarray(frame.image)
             hdr = _header(store, frame.timestamp, frame_id, seq, version)
             if compressed:
-                ext = ".png" if image_format == "png" else ".jpg"
-                ok, buf = cv2.imencode(ext, image)
-                if not ok:
-                    raise ValueError(f"cannot encode frame {frame.index} as {image_format}")
-                msg = Image(header=hdr, format=image_format, data=buf.reshape(-1))
+                msg = _compressed_image_msg(store, frame, hdr, image_format)
             else:
-                conv = {
-                    "bgr8": None, "rgb8": cv2.COLOR_BGR2RGB, "mono8": cv2.COLOR_BGR2GRAY,
-                    "bgra8": cv2.COLOR_BGR2BGRA, "rgba8": cv2.COLOR_BGR2RGBA,
-                }[encoding]
-                data = image if conv is None else cv2.cvtColor(image, conv)
-                data = np.ascontiguousarray(data)
-                h, w = data.shape[:2]
-                step = data.strides[0]
-                msg = Image(
-                    header=hdr, height=h, width=w, encoding=encoding, is_bigendian=0,
-                    step=step, data=data.reshape(-1),
-                )
+                msg = _image_msg(store, frame, hdr, encoding)
             t_ns = round(frame.timestamp * 1e9)
             writer.write(img_conn, t_ns, _serialize(store, msg, img_type, version))
             if info_conn is not None:
-                kw: dict[str, Any] = {
-                    "header": _header(store, frame.timestamp, frame_id, seq, version),
-                    "height": camera.height,
-                    "width": camera.width,
-                    "distortion_model": "plumb_bob",
-                    "binning_x": 0,
-                    "binning_y": 0,
-                    "roi": Roi(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
-                }
-                names = ("D", "K", "R", "P") if version == 1 else ("d", "k", "r", "p")
-                for n, v in zip(names, (camera.dist.copy(), K, R, P), strict=True):
-                    kw[n] = np.asarray(v, dtype=np.float64)
-                info = Info(**kw)
+                info = _camera_info_msg(
+                    store, camera, _header(store, frame.timestamp, frame_id, seq, version), version
+                )
                 writer.write(info_conn, t_ns, _serialize(store, info, CAMERA_INFO_TYPE, version))
     return p
+
+
+def _compressed_image_msg(store: Any, frame: Frame, hdr: Any, image_format: str) -> Any:
+    """A ``sensor_msgs/CompressedImage`` of the frame (png or jpeg)."""
+    ext = ".png" if image_format == "png" else ".jpg"
+    ok, buf = cv2.imencode(ext, np.asarray(frame.image))
+    if not ok:
+        raise ValueError(f"cannot encode frame {frame.index} as {image_format}")
+    return store.types[COMPRESSED_IMAGE_TYPE](header=hdr, format=image_format, data=buf.reshape(-1))
+
+
+def _image_msg(store: Any, frame: Frame, hdr: Any, encoding: str) -> Any:
+    """A raw ``sensor_msgs/Image`` of the frame (BGR converted to ``encoding``)."""
+    conv = {
+        "bgr8": None, "rgb8": cv2.COLOR_BGR2RGB, "mono8": cv2.COLOR_BGR2GRAY,
+        "bgra8": cv2.COLOR_BGR2BGRA, "rgba8": cv2.COLOR_BGR2RGBA,
+    }[encoding]
+    image = np.asarray(frame.image)
+    data = image if conv is None else cv2.cvtColor(image, conv)
+    data = np.ascontiguousarray(data)
+    h, w = data.shape[:2]
+    step = data.strides[0]
+    return store.types[IMAGE_TYPE](
+        header=hdr, height=h, width=w, encoding=encoding, is_bigendian=0,
+        step=step, data=data.reshape(-1),
+    )
+
+
+def _camera_info_msg(store: Any, camera: Camera, hdr: Any, version: int) -> Any:
+    """A ``sensor_msgs/CameraInfo`` of the camera (plumb_bob, K, D, R = I, P = [K | 0])."""
+    K = camera.K.reshape(-1).astype(np.float64)
+    P = np.hstack([camera.K, np.zeros((3, 1))]).reshape(-1)
+    R = np.eye(3).reshape(-1)
+    Roi = store.types["sensor_msgs/msg/RegionOfInterest"]
+    kw: dict[str, Any] = {
+        "header": hdr,
+        "height": camera.height,
+        "width": camera.width,
+        "distortion_model": "plumb_bob",
+        "binning_x": 0,
+        "binning_y": 0,
+        "roi": Roi(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
+    }
+    names = ("D", "K", "R", "P") if version == 1 else ("d", "k", "r", "p")
+    for n, v in zip(names, (camera.dist.copy(), K, R, P), strict=True):
+        kw[n] = np.asarray(v, dtype=np.float64)
+    return store.types[CAMERA_INFO_TYPE](**kw)
 
 
 def pose_topic(object_id: int, prefix: str = "/raptor") -> str:

@@ -20,6 +20,7 @@ from raptor.io import (
     PoseTable,
     format_float,
     format_timestamp,
+    quote_field,
     write_tum,
 )
 from raptor.pipeline.backend import FrameRecord, ObjectEstimate
@@ -28,12 +29,6 @@ from raptor.pipeline.backend import FrameRecord, ObjectEstimate
 #: the same as :func:`raptor.io.write_poses` writes, with the same number formatting.
 POSE_COLUMNS: tuple[str, ...] = POSES_COLUMNS
 STD_COLUMNS: tuple[str, ...] = POSE_STD_COLUMNS
-
-
-def _quote(s: str) -> str:
-    if any(ch in s for ch in ',"\n\r') or s != s.strip():
-        return '"' + s.replace('"', '""') + '"'
-    return s
 
 
 class PoseWriter:
@@ -71,7 +66,7 @@ class PoseWriter:
         lost = not np.all(np.isfinite(e.position))
         cells = [
             str(int(e.frame)), format_timestamp(float(e.timestamp)), str(int(e.object_id)),
-            _quote(e.class_name),
+            quote_field(e.class_name),
         ]
         cells += [""] * 7 if lost else [format_float(float(v)) for v in (*e.position, *e.quat_xyzw)]
         cells.append(e.status)

@@ -181,18 +181,30 @@ def _simulate_boxes(
         boxes_l.append(noisy)
         scores_l.append(scores)
         outlier_l.append(is_outlier)
-    frame = np.concatenate(frames_l)
-    object_id = np.concatenate(ids_l)
-    order = np.lexsort((object_id, frame))
+    order, keys = _by_frame_then_object(scenario, frames_l, ids_l, classes_l)
     table = BoxTable(
-        frame=frame[order],
-        timestamp=scenario.timestamps[frame[order]],
-        object_id=object_id[order],
-        class_name=np.concatenate(classes_l)[order],
+        **keys,
         box=np.concatenate(boxes_l)[order],
         score=np.concatenate(scores_l)[order],
     )
     return table, np.concatenate(outlier_l)[order]
+
+
+def _by_frame_then_object(
+    scenario: Scenario, frames: list[np.ndarray], ids: list[np.ndarray], names: list[np.ndarray]
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Per-object row blocks in one table ordered by frame, then object id: the row order (of
+    the concatenated blocks) and the ``frame``, ``timestamp``, ``object_id`` and ``class_name``
+    columns."""
+    frame = np.concatenate(frames)
+    object_id = np.concatenate(ids)
+    order = np.lexsort((object_id, frame))
+    return order, {
+        "frame": frame[order],
+        "timestamp": scenario.timestamps[frame[order]],
+        "object_id": object_id[order],
+        "class_name": np.concatenate(names)[order],
+    }
 
 
 # ---------------------------------------------------------------------- ground truth
@@ -210,14 +222,9 @@ def ground_truth_table(scenario: Scenario) -> PoseTable:
         ids.append(np.full(m, obj.object_id, dtype=np.int64))
         names.append(np.full(m, obj.class_name, dtype=object))
         frames.append(np.arange(m, dtype=np.int64))
-    frame = np.concatenate(frames)
-    object_id = np.concatenate(ids)
-    order = np.lexsort((object_id, frame))
+    order, keys = _by_frame_then_object(scenario, frames, ids, names)
     return PoseTable(
-        frame=frame[order],
-        timestamp=scenario.timestamps[frame[order]],
-        object_id=object_id[order],
-        class_name=np.concatenate(names)[order],
+        **keys,
         position=np.concatenate(rows_p)[order],
         quat_xyzw=np.concatenate(rows_q)[order],
         status=None,

@@ -19,15 +19,17 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 import yaml
 
 from raptor.errors import InputError
-from raptor.sim.meshes import PROCEDURAL_CLASSES, class_mesh
-from raptor.sim.render import FrameRenderer, _pose_matrix, silhouette_boxes
-from raptor.sim.scene import SceneConfig, build_scene
+from raptor.sim.meshes import PROCEDURAL_CLASSES, ColoredMesh, class_mesh
+from raptor.sim.render import _pose_matrix, silhouette_boxes
+from raptor.sim.renderer import FrameRenderer, RenderedFrame
+from raptor.sim.scene import SceneConfig, StaticScene, build_scene
 
 #: Class names of the dataset, in class-index order.
 YOLO_CLASSES: tuple[str, ...] = PROCEDURAL_CLASSES
@@ -89,18 +91,12 @@ def write_yolo_dataset(
         config: dataset options.
         progress: optional wrapper that shows progress over the image indices.
     """
-    from raptor.sim import SimConfig, fully_in_view, make_scenario
+    from raptor.sim import fully_in_view
 
     if count < 1:
         raise InputError(f"count must be >= 1, got {count}")
     out = Path(out)
-    for sub in ("images", "labels"):
-        for split in ("train", "val"):
-            d = out / sub / split
-            if d.exists():
-                for f in d.iterdir():
-                    f.unlink()
-            d.mkdir(parents=True, exist_ok=True)
+    _empty_split_dirs(out)
     index = {name: i for i, name in enumerate(YOLO_CLASSES)}
     labels = dict.fromkeys(YOLO_CLASSES, 0)
     n_split = {"train": 0, "val": 0}
@@ -111,61 +107,31 @@ def write_yolo_dataset(
     master = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
     while done < count:
         rng = np.random.default_rng(int(master.integers(0, 2**62)))
-        kind = "drone" if rng.random() < config.drone_share else "tabletop"
-        scene_seed = int(rng.integers(0, 2**31 - 1))
-        n_obj = 1 if kind == "drone" else int(rng.integers(1, 4))
-        fx = float(rng.uniform(0.75, 1.3) * 525.0 * width / 640.0)
-        n_frames = 90 if kind == "tabletop" else 300
-        first = None if kind == "drone" else str(rng.choice(np.asarray(YOLO_CLASSES[1:])))
-        scenario = make_scenario(SimConfig(
-            scenario=kind, seed=scene_seed, frames=n_frames, width=width, height=height, fx=fx,
-            n_objects=n_obj, class_name=first,
-        ))
-        split = "val" if rng.random() < config.val_fraction else "train"
-        scene_cfg = SceneConfig(
-            clutter=int(rng.integers(2, config.scene.clutter + 3)),
-            occluders=config.scene.occluders,
-            texture_size=config.scene.texture_size,
-            light_variation=config.scene.light_variation,
-            subdivisions=config.scene.subdivisions,
-        )
-        static = build_scene(scenario, scene_cfg, seed=scene_seed)
-        meshes = [class_mesh(scenario.classes[o.class_name], seed=scene_seed + o.object_id)
-                  for o in scenario.objects]
+        scene = _random_scene(rng, config, width, height)
+        scenario = scene.scenario
         T_wc = _pose_matrix(scenario.p_world_cam, scenario.q_world_cam)
         T_wo = np.stack([_pose_matrix(o.p_world_obj, o.q_world_obj) for o in scenario.objects], 1)
         take = min(config.frames_per_scene, count - done)
         # prefer frames where some object is entirely in view
-        in_view = np.any([fully_in_view(scenario, i) for i in range(n_obj)], axis=0)
-        pool = np.flatnonzero(in_view) if np.count_nonzero(in_view) >= take else np.arange(n_frames)
+        in_view = np.any([fully_in_view(scenario, i) for i in range(scene.n_objects)], axis=0)
+        pool = (np.flatnonzero(in_view) if np.count_nonzero(in_view) >= take
+                else np.arange(scene.n_frames))
         frames = np.sort(rng.choice(pool, size=take, replace=False))
         noise = float(rng.uniform(0.0, config.max_sensor_noise))
         noise_rng = np.random.default_rng([seed, scene_no, 77])
-        with FrameRenderer(scenario.camera, meshes, static) as renderer:
+        with FrameRenderer(scenario.camera, scene.meshes, scene.static) as renderer:
             for f in frames:
-                fr = renderer.render(T_wc[f], T_wo[f], gain=static.gains[f], noise_std=noise,
-                                     rng=noise_rng)
-                lines = []
-                for i, o in enumerate(scenario.objects):
-                    if fr.visible[i] < config.min_visible or o.class_name not in index:
-                        continue
-                    sb = silhouette_boxes(fr.masks[i])
-                    if sb is None:
-                        continue
-                    x0, y0, x1, y1 = (float(v) for v in sb.aabb)
-                    cx = (x0 + x1 + 1.0) / 2.0 / width
-                    cy = (y0 + y1 + 1.0) / 2.0 / height
-                    w = (x1 - x0 + 1.0) / width
-                    h = (y1 - y0 + 1.0) / height
-                    lines.append(f"{index[o.class_name]} {cx:.6f} {cy:.6f} {w:.6f} {h:.6f}")
-                    labels[o.class_name] += 1
+                fr = renderer.render(T_wc[f], T_wo[f], gain=scene.static.gains[f],
+                                     noise_std=noise, rng=noise_rng)
+                lines = _label_lines(fr, scenario, index, config.min_visible, width, height,
+                                     labels)
                 name = f"{done:06d}"
-                cv2.imwrite(str(out / "images" / split / f"{name}.png"), fr.image[..., ::-1],
-                            [cv2.IMWRITE_PNG_COMPRESSION, 1])
-                (out / "labels" / split / f"{name}.txt").write_text(
+                cv2.imwrite(str(out / "images" / scene.split / f"{name}.png"),
+                            fr.image[..., ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 1])
+                (out / "labels" / scene.split / f"{name}.txt").write_text(
                     "".join(line + "\n" for line in lines)
                 )
-                n_split[split] += 1
+                n_split[scene.split] += 1
                 done += 1
                 next(it, None)
         scene_no += 1
@@ -181,3 +147,79 @@ def write_yolo_dataset(
     data_yaml = out / "data.yaml"
     data_yaml.write_text(yaml.safe_dump(data, sort_keys=False))
     return DatasetSummary(n_split["train"], n_split["val"], labels, data_yaml)
+
+
+def _empty_split_dirs(out: Path) -> None:
+    """Create ``out/{images,labels}/{train,val}``, emptied of earlier files."""
+    for sub in ("images", "labels"):
+        for split in ("train", "val"):
+            d = out / sub / split
+            if d.exists():
+                for f in d.iterdir():
+                    f.unlink()
+            d.mkdir(parents=True, exist_ok=True)
+
+
+@dataclass(frozen=True)
+class _Scene:
+    """A random scene of the dataset: the scenario (``n_objects`` objects asked for,
+    ``n_frames`` frames), its split, static scene and target meshes."""
+
+    scenario: Any
+    n_objects: int
+    n_frames: int
+    split: str
+    static: StaticScene
+    meshes: list[ColoredMesh]
+
+
+def _random_scene(rng: np.random.Generator, config: DatasetConfig, width: int, height: int
+                  ) -> _Scene:
+    """Draw a scene from ``rng``: kind, seed, objects, focal length, split and clutter."""
+    from raptor.sim import SimConfig, make_scenario
+
+    kind = "drone" if rng.random() < config.drone_share else "tabletop"
+    scene_seed = int(rng.integers(0, 2**31 - 1))
+    n_obj = 1 if kind == "drone" else int(rng.integers(1, 4))
+    fx = float(rng.uniform(0.75, 1.3) * 525.0 * width / 640.0)
+    n_frames = 90 if kind == "tabletop" else 300
+    first = None if kind == "drone" else str(rng.choice(np.asarray(YOLO_CLASSES[1:])))
+    scenario = make_scenario(SimConfig(
+        scenario=kind, seed=scene_seed, frames=n_frames, width=width, height=height, fx=fx,
+        n_objects=n_obj, class_name=first,
+    ))
+    split = "val" if rng.random() < config.val_fraction else "train"
+    scene_cfg = SceneConfig(
+        clutter=int(rng.integers(2, config.scene.clutter + 3)),
+        occluders=config.scene.occluders,
+        texture_size=config.scene.texture_size,
+        light_variation=config.scene.light_variation,
+        subdivisions=config.scene.subdivisions,
+    )
+    static = build_scene(scenario, scene_cfg, seed=scene_seed)
+    meshes = [class_mesh(scenario.classes[o.class_name], seed=scene_seed + o.object_id)
+              for o in scenario.objects]
+    return _Scene(scenario, n_obj, n_frames, split, static, meshes)
+
+
+def _label_lines(
+    fr: RenderedFrame, scenario: Any, index: dict[str, int], min_visible: float, width: int,
+    height: int, labels: dict[str, int],
+) -> list[str]:
+    """YOLO label lines of a rendered frame (counted into ``labels``): one per object of a
+    dataset class at least ``min_visible`` visible."""
+    lines = []
+    for i, o in enumerate(scenario.objects):
+        if fr.visible[i] < min_visible or o.class_name not in index:
+            continue
+        sb = silhouette_boxes(fr.masks[i])
+        if sb is None:
+            continue
+        x0, y0, x1, y1 = (float(v) for v in sb.aabb)
+        cx = (x0 + x1 + 1.0) / 2.0 / width
+        cy = (y0 + y1 + 1.0) / 2.0 / height
+        w = (x1 - x0 + 1.0) / width
+        h = (y1 - y0 + 1.0) / height
+        lines.append(f"{index[o.class_name]} {cx:.6f} {cy:.6f} {w:.6f} {h:.6f}")
+        labels[o.class_name] += 1
+    return lines

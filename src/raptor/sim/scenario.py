@@ -437,10 +437,19 @@ def _drone_scenario(
     config: SimConfig, camera: Camera, classes: list[ObjectClass], t: np.ndarray,
     rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray, tuple[SimObject, ...]]:
-    room = DRONE_ROOM_SIZE
     duration = float(t[-1]) if t[-1] > 0 else 1.0
     cls = classes[0]
+    motion = _drone_motion(rng, DRONE_ROOM_SIZE)
+    p_cam = motion.camera_position(t)
+    p_obj = motion.target_position(t)
+    q_obj = _quadrotor_attitude(motion, t, p_obj, config.max_tilt_deg, cls, rng)
+    q_cam = _drone_camera_attitude(p_cam, p_obj, t, duration, camera, cls, rng)
+    obj = SimObject(object_id=0, class_name=cls.name, p_world_obj=p_obj, q_world_obj=q_obj)
+    return p_cam, q_cam, (obj,)
 
+
+def _drone_motion(rng: np.random.Generator, room: tuple[float, float, float]) -> _DroneMotion:
+    """The ego camera's and the target's paths of a drone scenario."""
     # Ego camera: hovers 1 m from the -x wall, drifting slowly.
     cam_base = np.array([-room[0] / 2.0 + 1.0, rng.uniform(-0.5, 0.5), 1.5])
     cam_sines = (
@@ -454,7 +463,7 @@ def _drone_scenario(
     r_lo, r_hi = 2.0, 8.5
     range_mid = rng.uniform(3.0, 6.5)
     range_amp = rng.uniform(0.8, 1.0) * min(range_mid - r_lo, r_hi - range_mid)
-    motion = _DroneMotion(
+    return _DroneMotion(
         cam_base=cam_base,
         cam_sines=cam_sines,
         range_mid=range_mid,
@@ -465,10 +474,14 @@ def _drone_scenario(
         z_mid=1.5,
         z_sines=_random_sines(rng, rng.uniform(0.15, 0.35), ((6.0, 14.0), (3.0, 6.0))),
     )
-    p_cam = motion.camera_position(t)
-    p_obj = motion.target_position(t)
 
-    # Quadrotor attitude: thrust along (acceleration + g), tilt limited, slowly varying heading.
+
+def _quadrotor_attitude(
+    motion: _DroneMotion, t: np.ndarray, p_obj: np.ndarray, max_tilt_deg: float,
+    cls: ObjectClass, rng: np.random.Generator,
+) -> np.ndarray:
+    """Quadrotor attitude ``(m, 4)`` q_world_obj: thrust along (acceleration + g), tilt limited,
+    slowly varying heading."""
     h = 1e-3
     accel = (
         motion.target_position(t + h) - 2.0 * p_obj + motion.target_position(t - h)
@@ -476,7 +489,7 @@ def _drone_scenario(
     thrust = accel + np.array([0.0, 0.0, GRAVITY_M_S2])
     horiz = thrust[:, :2]
     horiz_norm = np.linalg.norm(horiz, axis=-1)
-    max_h = math.tan(math.radians(config.max_tilt_deg)) * thrust[:, 2]
+    max_h = math.tan(math.radians(max_tilt_deg)) * thrust[:, 2]
     scale = np.where(horiz_norm > max_h, max_h / np.maximum(horiz_norm, 1e-12), 1.0)
     thrust = np.concatenate([horiz * scale[:, None], thrust[:, 2:]], axis=-1)
     z_b = _normalize(thrust)
@@ -490,10 +503,17 @@ def _drone_scenario(
     x_b = np.cross(y_b, z_b)
     r_att = np.stack([x_b, y_b, z_b], axis=-1)
     r_world_obj = r_att @ upright_rotation(cls.up_axis)
-    q_obj = _sign_continuous(quat_from_matrix(r_world_obj))
+    q: np.ndarray = _sign_continuous(quat_from_matrix(r_world_obj))
+    return q
 
-    # Camera heading: partly follows the target's bearing, sways a little, and once per sequence
-    # yaws away far enough that the target leaves the view, then comes back.
+
+def _drone_camera_attitude(
+    p_cam: np.ndarray, p_obj: np.ndarray, t: np.ndarray, duration: float, camera: Camera,
+    cls: ObjectClass, rng: np.random.Generator,
+) -> np.ndarray:
+    """The ego camera's attitude ``(m, 4)`` q_world_cam: its heading partly follows the target's
+    bearing, sways a little, and once per started 20 s yaws away far enough that the target
+    leaves the view, then comes back."""
     rel = p_obj - p_cam
     bearing = np.arctan2(rel[:, 1], rel[:, 0])
     half_fov = math.atan2(camera.width / 2.0, camera.fx)
@@ -519,9 +539,8 @@ def _drone_scenario(
     forward = np.stack(
         [np.cos(cam_yaw) * np.cos(pitch), np.sin(cam_yaw) * np.cos(pitch), np.sin(pitch)], axis=-1
     )
-    q_cam = _sign_continuous(quat_from_matrix(_look_rotation(forward, roll)))
-    obj = SimObject(object_id=0, class_name=cls.name, p_world_obj=p_obj, q_world_obj=q_obj)
-    return p_cam, q_cam, (obj,)
+    q: np.ndarray = _sign_continuous(quat_from_matrix(_look_rotation(forward, roll)))
+    return q
 
 
 # ---------------------------------------------------------------------- tabletop scenario

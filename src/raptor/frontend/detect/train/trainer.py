@@ -287,21 +287,13 @@ def train_detector(
     names = dataset.names
 
     model = RaptorDetNet(len(names), config.width, config.fine_level)
-    decay: list[torch.nn.Parameter] = []
-    no_decay: list[torch.nn.Parameter] = []
-    for name, p in model.named_parameters():
-        (no_decay if p.ndim <= 1 or name.endswith(".bias") else decay).append(p)
-    opt = torch.optim.AdamW(
-        [{"params": decay, "weight_decay": config.weight_decay},
-         {"params": no_decay, "weight_decay": 0.0}],
-        lr=config.lr,
-    )
+    opt = _optimizer(model, config)
     ema = _Ema(model, config.ema_decay)
     n_train = train.images.shape[0]
     draw_p = sampling_weights(train.boxes, config.small_box_px, config.small_weight)
     per_epoch = max(1, math.ceil(n_train / config.batch))
     total_steps = per_epoch * config.epochs
-    warmup = min(per_epoch, max(1, total_steps // 5))
+    schedule = _Schedule(config.lr, min(per_epoch, max(1, total_steps // 5)), total_steps)
     history: list[EpochStats] = []
     best_map, best_epoch, best_state = -1.0, 0, copy.deepcopy(ema.model.state_dict())
     step = 0
@@ -316,33 +308,12 @@ def train_detector(
         lr = config.lr
         for b in range(per_epoch):
             idx = order[b * config.batch : (b + 1) * config.batch]
-            imgs, boxes, classes = [], [], []
-            for i in idx:
-                img, bx, cl = train.images[i], train.boxes[i], train.classes[i]
-                if config.augment:
-                    img, bx, cl = augment(img, bx, cl, rng)
-                imgs.append(img)
-                boxes.append(bx)
-                classes.append(cl)
-            x = _to_tensor(np.stack(imgs))
-            gb, gc, gm = _pad_targets(boxes, classes)
-            if step < warmup:
-                lr = config.lr * (step + 1) / warmup
-            else:
-                frac = (step - warmup) / max(1, total_steps - warmup)
-                lr = config.lr * (0.02 + 0.98 * 0.5 * (1.0 + math.cos(math.pi * frac)))
-            for g in opt.param_groups:
-                g["lr"] = lr
-            loss, box_l, cls_l = detection_loss(model(x), gb, gc, gm)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
-            opt.step()
-            ema.update(model)
+            lr = schedule.at(step)
+            losses = _train_step(model, opt, ema, _batch(train, idx, config.augment, rng), lr)
             step += 1
-            sums += (float(loss.detach()), float(box_l), float(cls_l))
+            sums += losses
             if on_batch is not None:
-                on_batch(b + 1, per_epoch, float(loss.detach()))
+                on_batch(b + 1, per_epoch, losses[0])
         metrics = evaluate_model(ema.model, val, gt_val, names, conf=config.val_conf)
         stats = EpochStats(
             epoch,
@@ -367,3 +338,67 @@ def train_detector(
     return TrainResult(
         config.out, names, history, best_epoch, best_map, time.perf_counter() - t_start
     )
+
+
+def _optimizer(model: RaptorDetNet, config: TrainConfig) -> torch.optim.AdamW:
+    """AdamW with weight decay on the weights, none on biases and norm parameters."""
+    decay: list[torch.nn.Parameter] = []
+    no_decay: list[torch.nn.Parameter] = []
+    for name, p in model.named_parameters():
+        (no_decay if p.ndim <= 1 or name.endswith(".bias") else decay).append(p)
+    return torch.optim.AdamW(
+        [{"params": decay, "weight_decay": config.weight_decay},
+         {"params": no_decay, "weight_decay": 0.0}],
+        lr=config.lr,
+    )
+
+
+@dataclass(frozen=True)
+class _Schedule:
+    """The learning rate per optimiser step: linear warm-up over ``warmup`` steps to ``lr``,
+    then cosine decay to 2 % of it at ``total_steps``."""
+
+    lr: float
+    warmup: int
+    total_steps: int
+
+    def at(self, step: int) -> float:
+        if step < self.warmup:
+            return self.lr * (step + 1) / self.warmup
+        frac = (step - self.warmup) / max(1, self.total_steps - self.warmup)
+        return self.lr * (0.02 + 0.98 * 0.5 * (1.0 + math.cos(math.pi * frac)))
+
+
+def _batch(
+    train: LetterboxedSet, idx: np.ndarray, augment_images: bool, rng: np.random.Generator
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The images ``idx`` of the training set (augmented in order) as a tensor, with their padded
+    targets (boxes, classes, mask)."""
+    imgs, boxes, classes = [], [], []
+    for i in idx:
+        img, bx, cl = train.images[i], train.boxes[i], train.classes[i]
+        if augment_images:
+            img, bx, cl = augment(img, bx, cl, rng)
+        imgs.append(img)
+        boxes.append(bx)
+        classes.append(cl)
+    gb, gc, gm = _pad_targets(boxes, classes)
+    return _to_tensor(np.stack(imgs)), gb, gc, gm
+
+
+def _train_step(
+    model: RaptorDetNet, opt: torch.optim.Optimizer, ema: _Ema,
+    batch: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor], lr: float,
+) -> tuple[float, float, float]:
+    """One optimiser step at learning rate ``lr`` (gradients clipped to norm 10, EMA updated);
+    returns the loss, box loss and class loss."""
+    x, gb, gc, gm = batch
+    for g in opt.param_groups:
+        g["lr"] = lr
+    loss, box_l, cls_l = detection_loss(model(x), gb, gc, gm)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+    opt.step()
+    ema.update(model)
+    return float(loss.detach()), float(box_l), float(cls_l)
