@@ -14,6 +14,7 @@ import numpy as np
 
 from raptor.filter import chi2_threshold
 from raptor.frontend.detect import Detection
+from raptor.frontend.detect.boxops import box_iou
 from raptor.geometry import box_corners
 from raptor.pipeline.config import AssociationConfig
 
@@ -48,13 +49,8 @@ def xyxy_of_aabb(aabb: np.ndarray) -> np.ndarray:
 
 def iou_xyxy(a_xyxy: np.ndarray, b_xyxy: np.ndarray) -> float:
     """Intersection over union of two ``[x0, y0, x1, y1]`` boxes (continuous coordinates;
-    0 when the union is empty)."""
-    ix = max(0.0, min(a_xyxy[2], b_xyxy[2]) - max(a_xyxy[0], b_xyxy[0]))
-    iy = max(0.0, min(a_xyxy[3], b_xyxy[3]) - max(a_xyxy[1], b_xyxy[1]))
-    inter = ix * iy
-    area = lambda b: max(0.0, b[2] - b[0]) * max(0.0, b[3] - b[1])  # noqa: E731
-    union = area(a_xyxy) + area(b_xyxy) - inter
-    return float(inter / union) if union > 0 else 0.0
+    0 when the union is empty): :func:`raptor.frontend.detect.boxops.box_iou` of one pair."""
+    return float(box_iou(a_xyxy, b_xyxy)[0, 0])
 
 
 def xyxy_of_box(box: np.ndarray) -> np.ndarray:
