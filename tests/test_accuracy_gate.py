@@ -8,7 +8,7 @@ when the gate was set (150 frames each):
   0.063 m / 2.95 deg before the drone's noise was re-tuned and the mirror twin reflected in the
   line of sight; 0.076 m / 4.6 deg with the constant-velocity model); without them (level
   camera, upright prior): 0.149 m / 6.07 deg now, 88.0 % (6.83 deg when the gate was set;
-  0.112 m / 4.50 deg before adaptive fading, ``UKFConfig.fading_window``; over drone seeds 0-39
+  0.112 m / 4.50 deg before adaptive fading, ``UKFConfig.fading``; over drone seeds 0-39
   at 150 frames fading leaves this configuration's medians as they were: 0.154 m / 5.29 deg
   against 0.153 m / 5.20 deg);
 * tabletop can seed 8 with ego: 0.7 mm / 0.35 deg, 100 %; tabletop camera seed 9 with ego:

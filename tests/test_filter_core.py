@@ -10,6 +10,7 @@ import pytest
 
 from _filter_sim import boxes_of, camera
 from raptor.filter import (
+    FadingConfig,
     GateStatus,
     PoseUKF,
     UKFConfig,
@@ -272,7 +273,7 @@ def test_transform_frame_round_trip_and_congruence() -> None:
 
 
 def test_robust_update_limits_an_in_gate_outlier() -> None:
-    from raptor.filter import PoseUKF, UKFConfig
+    from raptor.filter import GateConfig, PoseUKF, UKFConfig
 
     obj = CLASSES["quadrotor"]
     cam = camera()
@@ -280,9 +281,8 @@ def test_robust_update_limits_an_in_gate_outlier() -> None:
     z = boxes_of(obj, cam, p[None], q[None])[0]
     moves = []
     for rp in (None, 0.99):
-        f = PoseUKF.from_pose(
-            obj, cam, p, q, config=UKFConfig(robust_probability=rp), pos_std=0.02, rot_std=0.05
-        )
+        cfg = UKFConfig(gate=GateConfig(robust_probability=rp))
+        f = PoseUKF.from_pose(obj, cam, p, q, config=cfg, pos_std=0.02, rot_std=0.05)
         S = f.predict_measurement().S
         # a box whose d2 is about 18: inside the 0.999 gate (20.5), beyond the 0.99 level (15.1)
         dz = np.zeros(5)
@@ -364,9 +364,9 @@ def test_reflected_tilt_mirrors_the_up_axis_and_keeps_the_rest() -> None:
 
 def test_reflected_tilt_twin_leans_as_the_mirror_image_over_time() -> None:
     # the twin is the mirror image of the filter's whole attitude motion, not of one instant:
-    # with the lean toward the camera growing, the twin's lean away from it grows (w' = -M w).
-    # Turning w by the reflection's rotation instead kept the tilt rate, so the twin's lean ran
-    # back through zero onto the filter's side
+    # with the lean toward the camera growing, the twin's lean away from it grows (w' = -M w;
+    # turning w by the reflection's rotation would keep the tilt rate, and the twin's lean would
+    # run back through zero onto the filter's side)
     from raptor.filter import PoseUKF
     from raptor.geometry import quat_from_rotvec as qrv
 
@@ -434,11 +434,11 @@ def test_compiled_rectangle_does_not_depend_on_the_starting_order() -> None:
         if trial % 5 == 0:
             pts = np.round(pts)  # ties in u
         ref = np.empty(5)
-        K.min_area_rect_buf(pts, ref, np.arange(n), np.empty((2, 3 * n + 3)))
+        K.min_area_rect_buf(pts, ref, np.arange(n), np.empty((2, K.rect_work_size(n))))
         for _ in range(3):
             out = np.empty(5)
             order = rng.permutation(n).astype(np.int64)
-            K.min_area_rect_buf(pts, out, order, np.empty((2, 3 * n + 3)))
+            K.min_area_rect_buf(pts, out, order, np.empty((2, K.rect_work_size(n))))
             np.testing.assert_allclose(out, ref, rtol=0, atol=1e-9)
             np.testing.assert_array_equal(np.sort(order), np.arange(n))
             assert np.all(np.diff(pts[order, 0]) >= 0)
@@ -483,7 +483,8 @@ def _overconfident(fading_window: int) -> tuple[PoseUKF, np.ndarray, np.ndarray]
     q0 = quat_multiply(quat_from_rotvec(np.array([0.02, -0.025, 0.0])), q)
     f = PoseUKF.from_pose(
         obj, cam, p0, q0, pos_std=7e-4, rot_std=2e-3,
-        config=UKFConfig(fading_window=fading_window), dynamics=get_dynamics("static"),
+        config=UKFConfig(fading=FadingConfig(window=fading_window)),
+        dynamics=get_dynamics("static"),
     )  # fmt: skip
     return f, p, boxes_of(obj, cam, p[None], q[None])[0]
 
@@ -531,36 +532,6 @@ def test_inflated_adds_covariance_and_keeps_the_estimate() -> None:
     assert not np.allclose(f.covariance, g.covariance)  # the original is untouched
 
 
-def test_noise_scale_updates_the_centre_only_and_restores_R() -> None:
-    obj = CLASSES["camera"]
-    cam = camera()
-    p, q = np.array([0.0, 0.0, 0.8]), quat_from_rotvec(np.array([0.3, 0.2, 0.1]))
-    z = boxes_of(obj, cam, p[None], q[None])[0]
-    # the centre moved 3 px right, the size says "30 % closer"
-    z_off = z * np.array([1.0, 1.0, 1.3, 1.3, 1.0]) + np.array([3.0, 0, 0, 0, 0])
-
-    def fresh() -> PoseUKF:
-        f = PoseUKF.from_pose(obj, cam, p, q, pos_std=0.05, rot_std=0.05)
-        f.predict(1 / 30)
-        return f
-
-    plain, centre = fresh(), fresh()
-    S_before = centre.gate(z).S.copy()
-    g_plain = plain.update(z_off, force=True)
-    g_centre = centre.update(z_off, force=True, noise_scale=np.array([1, 1, 1e4, 1e4, 1e4]))
-    assert g_plain.updated and g_centre.updated
-    dz_plain = abs(plain.state[2] - p[2])
-    dz_centre = abs(centre.state[2] - p[2])
-    assert dz_plain > 0.05  # the size pulled the depth
-    assert dz_centre < 0.1 * dz_plain  # a centre-only box barely does
-    assert centre.state[0] - p[0] > 1e-3  # ... but its centre still moves the object right
-    # the scaled update used an inflated S, and R is back to the class noise afterwards
-    assert g_centre.S[2, 2] > 100 * S_before[2, 2]
-    np.testing.assert_array_equal(centre._R, fresh()._R)
-    with pytest.raises(ValueError, match="noise_scale"):
-        fresh().update(z, noise_scale=np.array([1, 1, 0.5, 1, 1]))
-
-
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
 def test_covariance_caps_scale_with_the_distance_not_the_depth(backend: str) -> None:
     # an object 4 m to the camera's right, barely in front of it (z = 0.2 m): what an ego
@@ -580,5 +551,90 @@ def test_covariance_caps_scale_with_the_distance_not_the_depth(backend: str) -> 
     dist = float(np.linalg.norm(f.position))
     assert np.all(np.diff(stds) > -1e-12)  # never shrinks (it grows until the cap)
     assert stds[-1] > 0.3  # far beyond what caps on the depth would allow
-    cap = cfg.max_position_rel_std * dist
+    cap = cfg.caps.position_rel_std * dist
     assert float(np.linalg.eigvalsh(f.covariance[0:3, 0:3]).max()) <= cap**2 * (1 + 1e-9)
+
+
+def test_compiled_rectangle_of_nearly_collinear_points_stays_in_its_buffer() -> None:
+    # rounding puts nearly collinear points on both chains of the hull (up to 2n - 2 points):
+    # the scratch space must hold them three times over (3n + 3 columns are too few)
+    rng = np.random.default_rng(11)
+    out = np.empty(5)
+    for _ in range(300):
+        n = int(rng.integers(3, 40))
+        x = rng.normal(size=n) * 100.0 + 400.0
+        pts = np.stack([x, 0.5 * x + rng.normal(size=n) * 1e-12], axis=1)
+        order = np.arange(n)
+        work = np.full((2, K.rect_work_size(n) + 8), -7.0)
+        K.min_area_rect_buf(pts, out, order, work[:, : K.rect_work_size(n)])
+        assert np.all(work[:, K.rect_work_size(n):] == -7.0)  # nothing written past the end
+        assert np.all(np.isfinite(out))
+        _, (w, h), _ = cv2.minAreaRect(pts.astype(np.float32))
+        assert max(out[2], out[3]) == pytest.approx(max(w, h), rel=1e-4)
+
+
+def test_ukf_config_groups_validate_their_fields() -> None:
+    from raptor.errors import InputError
+    from raptor.filter import (
+        BoxInitConfig,
+        CovarianceCaps,
+        GateConfig,
+        ProgressiveUpdate,
+        SigmaPoints,
+    )
+
+    cfg = UKFConfig()
+    assert cfg.gate.threshold == pytest.approx(20.515, rel=1e-4)
+    assert cfg.gate.robust_threshold == pytest.approx(15.086, rel=1e-4)
+    assert GateConfig(robust_probability=None).robust_threshold is None
+    assert cfg.fading.threshold == pytest.approx(8.115, rel=1e-3)
+    bad = [
+        (lambda: SigmaPoints(alpha=0.0), "sigma_points.alpha"),
+        (lambda: SigmaPoints(alpha=0.1, kappa=-12.0), "spread"),
+        (lambda: GateConfig(probability=1.0), "gate.probability"),
+        (lambda: GateConfig(robust_probability=0.9999), "gate.robust_probability"),
+        (lambda: ProgressiveUpdate(max_steps=0), "progressive.max_steps"),
+        (lambda: CovarianceCaps(rotation_std=-1.0), "caps.rotation_std"),
+        (lambda: FadingConfig(quantile=0.4), "fading.quantile"),
+        (lambda: FadingConfig(max_factor=0.5), "fading.max_factor"),
+        (lambda: BoxInitConfig(yaw_std=float("nan")), "box_init.yaw_std"),
+        (lambda: UKFConfig(gate=0.99), "UKFConfig.gate must be a GateConfig"),  # type: ignore[arg-type]
+        (lambda: UKFConfig(backend="gpu"), "backend"),  # type: ignore[arg-type]
+        (lambda: UKFConfig(shape_angle_gain=-1.0), "shape_angle_gain"),
+    ]
+    for make, msg in bad:
+        with pytest.raises(InputError, match=msg):
+            make()
+
+
+def test_progressive_steps_and_caps_are_functions_of_their_group() -> None:
+    from raptor.filter import CovarianceCaps, ProgressiveUpdate
+
+    pu = ProgressiveUpdate()  # ratio 25, at most 8 steps
+    assert [pu.steps(r) for r in (1.0, 25.0, 26.0, 50.0, 51.0, 1e9)] == [1, 1, 2, 2, 3, 8]
+    assert ProgressiveUpdate(max_steps=1).steps(1e9) == 1
+    caps = CovarianceCaps()
+    assert caps.variances(4.0) == pytest.approx((1.0, 16.0, 0.36, 9.0))
+    assert caps.variances(0.0)[0] == pytest.approx((0.25 * 0.1) ** 2)  # the distance floor
+    assert caps.variances(1e4)[0] == pytest.approx((0.25 * 100.0) ** 2)  # and its ceiling
+    np.testing.assert_array_equal(caps.kernel_array(), [0.25, 1.0, 0.6, 3.0, 100.0, 0.1])
+
+
+def test_backend_ops_are_chosen_once_with_the_same_interface() -> None:
+    from raptor.filter import ops
+    from raptor.filter.codes import GateCode, StepCode
+    from raptor.filter.kernels import core, measure
+
+    f_numba = PoseUKF.from_pose(CLASSES["camera"], camera(), [0, 0, 1.0], [0, 0, 0, 1.0],
+                                config=UKFConfig(backend="numba"))
+    f_numpy = PoseUKF.from_pose(CLASSES["camera"], camera(), [0, 0, 1.0], [0, 0, 0, 1.0],
+                                config=UKFConfig(backend="numpy"))
+    assert isinstance(f_numba._ops, ops.NumbaOps) and f_numba._ops is ops.select_ops(True)
+    assert type(f_numpy._ops) is ops.NumpyOps
+    public = {n for n in vars(ops.NumpyOps) if not n.startswith("_")}
+    assert public - {"name"} <= set(vars(ops.NumbaOps))  # every step has a compiled version
+    # the kernels' plain-int codes are the enums' values
+    assert (core.STEP_OK, core.STEP_INPUT_NOT_SPD, core.STEP_OUTPUT_NOT_SPD,
+            core.STEP_REANCHOR) == tuple(StepCode)  # fmt: skip
+    assert (measure.GATE_ACCEPTED, measure.GATE_OUTLIER, measure.GATE_NEAR_EDGE,
+            measure.GATE_INVALID, measure.GATE_DIVERGED) == tuple(GateCode)  # fmt: skip

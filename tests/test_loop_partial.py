@@ -76,17 +76,11 @@ def test_partial_boxes_skip_holds_the_depth_and_is_reported() -> None:
     assert loop2._tracks[0].ukf.position[2] > z + 0.03  # type: ignore[attr-defined]
 
 
-def test_unmeasured_boxes_centre_updates_only_the_centre() -> None:
-    loop, res = _loop_with_fake_tracker(LoopConfig(unmeasured_boxes="centre"), partial=False,
-                                        silhouette=False)
-    ms = [m for r in res[1:] for m in r.measurements]  # type: ignore[attr-defined]
-    assert all(m.outcome == "centre_only" and m.updated and not m.partial for m in ms)
-    assert abs(loop._tracks[0].ukf.position[2] - 0.8) < 0.02  # type: ignore[attr-defined]
-
-
 def test_box_handling_options_are_validated() -> None:
     with pytest.raises(InputError):
         LoopConfig(partial_boxes="drop")
     with pytest.raises(InputError):
         LoopConfig(unmeasured_boxes="")
+    with pytest.raises(InputError):
+        LoopConfig(unmeasured_boxes="centre")
     assert LoopConfig().partial_boxes == "use" and LoopConfig().unmeasured_boxes == "use"

@@ -397,9 +397,9 @@ def test_a_run_of_rejections_softens_the_filter_before_reinitialising(tmp_path: 
     tight = dataclasses.replace(cls.noise, init_pos_std=1e-3, init_rot_std=2e-3)
     classes = {"camera": dataclasses.replace(cls, noise=tight)}
     seq = dataclasses.replace(seq, init=init, classes=classes)
-    from raptor.filter import UKFConfig
+    from raptor.filter import FadingConfig, UKFConfig
 
-    ukf = UKFConfig(fading_window=0)  # the softening alone
+    ukf = UKFConfig(fading=FadingConfig(window=0))  # the softening alone
     ego = seq.root / "camera_poses.txt"
     soft = track_boxes(seq, config=BackendConfig(ukf=ukf, ego_poses=ego))
     hard = track_boxes(seq, config=BackendConfig(ukf=ukf, ego_poses=ego,

@@ -468,29 +468,19 @@ def _rect_kernel(pts: FloatArray, out: FloatArray) -> None:  # pragma: no cover 
                 j -= 1
             xs[j + 1] = kx
             ys[j + 1] = ky
-        # Andrew's monotone chain (collinear and repeated points dropped).
+        # Andrew's monotone chain in one pass (collinear and repeated points dropped): the lower
+        # hull over the sorted points (steps 0..c-1), then the upper hull back over them (steps
+        # c..2c-2), which may not pop the lower hull.
         m = 0
-        for i in range(c):
+        floor = 2
+        for step in range(2 * c - 1):
+            if step == c:
+                floor = m + 1
+            i = step if step < c else 2 * c - 2 - step
             px = xs[i]
             py = ys[i]
             while (
-                m >= 2
-                and (
-                    (hx[m - 1] - hx[m - 2]) * (py - hy[m - 2])
-                    - (hy[m - 1] - hy[m - 2]) * (px - hx[m - 2])
-                )
-                <= 0.0
-            ):
-                m -= 1
-            hx[m] = px
-            hy[m] = py
-            m += 1
-        lower = m + 1
-        for i in range(c - 2, -1, -1):
-            px = xs[i]
-            py = ys[i]
-            while (
-                m >= lower
+                m >= floor
                 and (
                     (hx[m - 1] - hx[m - 2]) * (py - hy[m - 2])
                     - (hy[m - 1] - hy[m - 2]) * (px - hx[m - 2])
@@ -641,11 +631,17 @@ def min_area_rect(points_px: ArrayLike, *, backend: RectBackend = "auto") -> Flo
     rectangles have the same minimum area (an acute triangle's hull: one per side) one of them is
     returned; the numba backend's choice depends only on the point set, not on the point order.
 
+    The filter's compiled measurement model has its own rectangle kernel
+    (:func:`raptor.filter.kernels.min_area_rect_buf`); the two agree to about 1e-9 px, not to the
+    bit, and may pick different rectangles among near-tied ones (docs/FILTER.md, "Three
+    minimum-area rectangles").
+
     Args:
         points_px: ``(..., n, 2)`` pixel coordinates, ``n >= 1``.
-        backend: ``"numba"`` (compiled rotating calipers on the convex hull; the default when
-            numba is importable), ``"numpy"`` (vectorised test of all n(n-1)/2 point-pair
-            directions; exact, for small n) or ``"auto"``.
+        backend: ``"numba"`` (compiled, strict IEEE arithmetic: convex hull, then the bounding
+            rectangle of every hull edge; the default when numba is importable), ``"numpy"``
+            (vectorised test of all n(n-1)/2 point-pair directions; exact, for small n) or
+            ``"auto"``.
     """
     pts = np.asarray(points_px, dtype=np.float64)
     shape = pts.shape

@@ -175,7 +175,9 @@ def backend_config(options: TrackOptions) -> BackendConfig:
         )
     ukf = UKFConfig()
     if options.gate_probability is not None:
-        ukf = dataclasses.replace(ukf, gate_probability=options.gate_probability)
+        ukf = dataclasses.replace(
+            ukf, gate=dataclasses.replace(ukf.gate, probability=options.gate_probability)
+        )
     base = BackendConfig()
     return BackendConfig(
         ukf=ukf,
@@ -395,7 +397,8 @@ def run_images(options: ImageTrackOptions, *, show_progress: bool = True) -> int
     bopts = options.backend or TrackOptions(sequence=Path(options.source), out=options.out)
     base = LoopConfig()
     bcfg = backend_config(dataclasses.replace(bopts, ego=None))  # the loop takes ego_poses
-    bcfg = dataclasses.replace(bcfg, ukf=dataclasses.replace(bcfg.ukf, update_near_edge=False))
+    gate = dataclasses.replace(bcfg.ukf.gate, update_near_edge=False)
+    bcfg = dataclasses.replace(bcfg, ukf=dataclasses.replace(bcfg.ukf, gate=gate))
     checks = base.checks
     if options.min_confidence is not None:
         checks = dataclasses.replace(checks, min_score=options.min_confidence)

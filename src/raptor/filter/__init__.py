@@ -2,8 +2,11 @@
 
 Public API:
 
-* :class:`UKFConfig`, :class:`PoseUKF` (one object), :class:`FilterBank` (object id -> filter);
+* :class:`PoseUKF` (one object) and its configuration :class:`UKFConfig`, made of
+  :class:`SigmaPoints`, :class:`GateConfig`, :class:`ProgressiveUpdate`, :class:`CovarianceCaps`,
+  :class:`FadingConfig` and :class:`BoxInitConfig`;
 * :class:`GateStatus`, :class:`GateResult`, :class:`MeasurementPrediction`, :class:`PoseStd`;
+* :func:`chi2_threshold`, :func:`edge_z_scores` (the gate's tests);
 * dynamics registry: :func:`register_dynamics`, :func:`get_dynamics`, :class:`DynamicsModel`;
 * initialisation: :func:`init_pose_from_box`, :func:`init_from_box`, :func:`init_from_pose`.
 
@@ -17,6 +20,15 @@ import numpy as np
 from raptor.camera import Camera
 from raptor.objects import ObjectClass
 
+from .config import (
+    BoxInitConfig,
+    CovarianceCaps,
+    FadingConfig,
+    GateConfig,
+    ProgressiveUpdate,
+    SigmaPoints,
+    UKFConfig,
+)
 from .dynamics import (
     ConstantVelocity,
     DynamicsModel,
@@ -31,19 +43,24 @@ from .dynamics import (
 from .gating import GateResult, GateStatus, chi2_threshold, edge_z_scores
 from .init import init_pose_from_box, upright_quaternion
 from .measurement import MeasurementPrediction
-from .ukf import FilterBank, PoseStd, PoseUKF, UKFConfig, numba_available
+from .ukf import PoseStd, PoseUKF, numba_available
 
 __all__ = [
+    "BoxInitConfig",
     "ConstantVelocity",
+    "CovarianceCaps",
     "DynamicsModel",
-    "FilterBank",
+    "FadingConfig",
+    "GateConfig",
     "GateResult",
     "GateStatus",
     "Heading",
     "MeasurementPrediction",
     "PoseStd",
     "PoseUKF",
+    "ProgressiveUpdate",
     "Quadrotor",
+    "SigmaPoints",
     "Static",
     "UKFConfig",
     "available_dynamics",

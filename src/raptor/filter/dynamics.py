@@ -40,6 +40,8 @@ import numpy as np
 
 from raptor.geometry import matrix_from_quat, quat_from_rotvec, quat_multiply, quat_normalize
 
+from .codes import DynamicsKernel
+
 __all__ = [
     "ConstantVelocity",
     "DynamicsModel",
@@ -61,7 +63,7 @@ class DynamicsModel(Protocol):
 
     Attributes:
         name: registry name.
-        kernel_id: id of a compiled propagation in :mod:`raptor.filter.kernels` (``DYN_*``), or
+        kernel_id: id of a compiled propagation (:class:`raptor.filter.codes.DynamicsKernel`), or
             ``None`` for a pure-numpy model.
     """
 
@@ -127,7 +129,7 @@ class ConstantVelocity:
 
     name: str = "constant_velocity"
     state_independent_noise: bool = True
-    kernel_id: int | None = 0
+    kernel_id: int | None = int(DynamicsKernel.CONSTANT_VELOCITY)
 
     def propagate(self, X: FloatArray, dt: float) -> FloatArray:
         return _cv_propagate(X, dt)
@@ -144,7 +146,7 @@ class Static:
 
     name: str = "static"
     state_independent_noise: bool = True
-    kernel_id: int | None = 1
+    kernel_id: int | None = int(DynamicsKernel.STATIC)
 
     def propagate(self, X: FloatArray, dt: float) -> FloatArray:
         return np.array(X, dtype=np.float64, copy=True)
@@ -164,7 +166,7 @@ class Heading:
 
     name: str = "heading"
     state_independent_noise: bool = True
-    kernel_id: int | None = 2
+    kernel_id: int | None = int(DynamicsKernel.HEADING)
 
     def propagate(self, X: FloatArray, dt: float) -> FloatArray:
         fwd = matrix_from_quat(X[:, 6:10])[:, :, 0]  # (N, 3) body +x in the camera frame
@@ -198,13 +200,13 @@ class Quadrotor:
 
     ``up_cam`` (3,) is the world's up in the filter's (camera) frame at the start of the step; the
     runner sets it before every prediction (ego poses, or a level camera). While it is None the
-    model is :class:`ConstantVelocity`. Compiled as ``kernels.DYN_QUADROTOR`` (parameters from
+    model is :class:`ConstantVelocity`. Compiled as ``DynamicsKernel.QUADROTOR`` (parameters from
     :meth:`kernel_params`).
     """
 
     name: str = "quadrotor"
     state_independent_noise: bool = True
-    kernel_id: int | None = 3
+    kernel_id: int | None = int(DynamicsKernel.QUADROTOR)
     up_axis_obj: tuple[float, float, float] = (0.0, 0.0, 1.0)
     up_cam: FloatArray | None = None
     gravity: float = GRAVITY_M_S2

@@ -36,7 +36,7 @@ class GateStatus(enum.Enum):
       the prediction (tracker drift, wrong association). The front-end should re-detect.
     * ``NEAR_EDGE``: inside the gate, but the predicted box comes within ``edge_z`` standard
       deviations of an image border, so the object may be partly out of view and the box
-      truncated. Used for the update only when ``UKFConfig.update_near_edge``.
+      truncated. Used for the update only when ``UKFConfig.gate.update_near_edge``.
     * ``REJECTED_INVALID``: not a usable box (non-finite numbers, ``w <= 0`` or ``h <= 0``).
     * ``FILTER_DIVERGED``: the prediction could not be computed (non-finite state); the track
       should be re-initialised.
@@ -83,11 +83,13 @@ class GateResult:
 
 @lru_cache(maxsize=64)
 def chi2_threshold(probability: float, dof: int = 5) -> float:
-    """``chi2.ppf(probability, dof)``: the gate on the squared Mahalanobis distance."""
+    """``chi2.ppf(probability, dof)``: the threshold on a squared Mahalanobis distance of ``dof``
+    degrees of freedom that a consistent estimate stays below with ``probability`` (the gate, the
+    robust update and adaptive fading use ``dof = 5``, the box dimension). Cached."""
     from scipy.stats import chi2
 
     if not 0.0 < probability < 1.0:
-        raise ValueError(f"gate probability must be in (0, 1), got {probability}")
+        raise ValueError(f"probability must be in (0, 1), got {probability}")
     return float(chi2.ppf(probability, dof))
 
 

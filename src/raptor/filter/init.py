@@ -15,11 +15,12 @@ From a single box ``[cx, cy, w, h, angle]``:
 
 Initial covariances (error state ``[dp, dv, dtheta, dw]``, see docs/FILTER.md):
 
-* from a box: along the viewing ray ``sigma = UKFConfig.init_depth_rel_std * depth`` (the single-box
-  depth error scales with depth); across it ``sigma = depth * meas_std_c / f + 0.1 * max(size)``
-  (the box centre is not exactly the projection of the object's origin); rotation
-  ``init_box_rot_std`` about every axis except the up axis (yaw, unobservable from one box), which
-  gets ``init_yaw_std``; velocity and angular rate from the class noise.
+* from a box: along the viewing ray ``sigma = UKFConfig.box_init.depth_rel_std * depth`` (the
+  single-box depth error scales with depth); across it
+  ``sigma = depth * meas_std_c / f + 0.1 * max(size)`` (the box centre is not exactly the
+  projection of the object's origin); rotation ``box_init.rot_std`` about every axis except the
+  up axis (yaw, unobservable from one box), which gets ``box_init.yaw_std``; velocity and angular
+  rate from the class noise.
 * from a pose: ``init_pos_std`` and ``init_rot_std`` of the class, or the given overrides (the
   back-end passes init.csv's optional ``std_*`` columns: the uncertainty the source of the initial
   pose states), velocity and angular rate as above.

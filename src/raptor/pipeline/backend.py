@@ -661,7 +661,6 @@ class BoxBackend:
         cam_now: tuple[np.ndarray, np.ndarray] | None,
         box: np.ndarray | None,
         res: GateResult | None,
-        noise_scale: np.ndarray | None = None,
     ) -> PoseUKF:
         """One frame of the twin-lean test, after ``ukf`` was predicted by ``dt`` to
         ``timestamp``, moved from ``cam_prev`` to ``cam_now`` and updated with ``box`` (gate
@@ -669,9 +668,9 @@ class BoxBackend:
         likelihoods are compared, and at the end of the window (on a frame with a box: the
         window is held open while the object coasts) the twin replaces the filter
         when it explains the boxes better by ``mirror_margin``; then a new twin starts when it
-        is distinct. The twin takes the box as the filter did: with the same ``noise_scale``
-        (:meth:`PoseUKF.update`), and forced when the filter's update was (a ``near_edge`` box
-        that updated). Returns the object's filter (``ukf`` or the twin that won)."""
+        is distinct. The twin takes the box as the filter did: forced when the filter's update
+        was (a ``near_edge`` box that updated). Returns the object's filter (``ukf`` or the twin
+        that won)."""
         twin = state.twin
         if twin is not None:
             if dt > 0:
@@ -683,7 +682,7 @@ class BoxBackend:
             self.apply_upright(twin, obj, cam_now)
             if box is not None and res is not None:
                 force = bool(res.updated and res.status == GateStatus.NEAR_EDGE)
-                res_twin = twin.update(box, force=force, noise_scale=noise_scale)
+                res_twin = twin.update(box, force=force)
                 state.llr += _log_likelihood(res) - _log_likelihood(res_twin)
         # the window closes on a frame with a box: while the object coasts (no boxes) the two
         # hypotheses' predictions drift apart (their leans push opposite ways), the mixture

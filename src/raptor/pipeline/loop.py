@@ -79,7 +79,7 @@ import numpy as np
 
 from raptor.camera import Camera
 from raptor.errors import InputError
-from raptor.filter import GateResult, GateStatus, PoseUKF, UKFConfig, edge_z_scores
+from raptor.filter import GateConfig, GateResult, GateStatus, PoseUKF, UKFConfig, edge_z_scores
 from raptor.frontend.detect import Detection, Detector, DetectorConfig
 from raptor.frontend.detect.checks import DetectionCheckConfig, check_detections
 from raptor.frontend.track import BoxTracker, TrackPrior, TrackResult, make_tracker
@@ -157,7 +157,7 @@ _MODE_DETECT = "detect"
 
 def _default_backend() -> BackendConfig:
     # an image front-end may return truncated boxes near the border: do not update with them
-    return BackendConfig(ukf=UKFConfig(update_near_edge=False))
+    return BackendConfig(ukf=UKFConfig(gate=GateConfig(update_near_edge=False)))
 
 
 @dataclass(frozen=True)
@@ -260,8 +260,8 @@ class LoopConfig:
             raise InputError(f"partial_z must be > 0 or None, got {self.partial_z}")
         for name in ("partial_boxes", "unmeasured_boxes"):
             v = getattr(self, name)
-            if v not in (BOX_USE, BOX_SKIP, BOX_CENTRE):
-                raise InputError(f"{name} must be one of use, skip, centre; got {v!r}")
+            if v not in (BOX_USE, BOX_SKIP):
+                raise InputError(f"{name} must be one of use, skip; got {v!r}")
 
 
 # -------------------------------------------------------------------------------- results
@@ -518,7 +518,7 @@ class _Track:
     step_dt: float = 0.0
     step_cam_prev: tuple[np.ndarray, np.ndarray] | None = None
     step_ukf: PoseUKF | None = None
-    step_box: tuple[np.ndarray, GateResult, np.ndarray | None] | None = None
+    step_box: tuple[np.ndarray, GateResult] | None = None
 
 
 TrackerFactory = Callable[[], BoxTracker]
@@ -638,20 +638,12 @@ class ImageLoop:
 
     def _apply_box(self, tr: _Track, box: np.ndarray, handling: str, partial: bool
                    ) -> tuple[str, bool, GateResult | None]:
-        """Give ``box (5,)`` to ``ukf`` as ``handling`` says: ``(outcome, updated, gate)``.
-
-        ``centre`` gates and applies the box with its size and angle variances multiplied by
-        :data:`CENTRE_ONLY_NOISE_SCALE` (``PoseUKF.update(noise_scale=...)``): only its centre
-        is a measurement, so it neither pulls the depth nor shrinks its variance.
-        """
+        """Give ``box (5,)`` to ``ukf`` as ``handling`` says: ``(outcome, updated, gate)``."""
         if handling == BOX_SKIP:
             return (OUTCOME_PARTIAL if partial else "unmeasured"), False, None
         assert tr.ukf is not None
-        scale = CENTRE_ONLY_NOISE_SCALE if handling == BOX_CENTRE else None
-        g = self._gated_update(tr.ukf, box, scale)
-        tr.step_box = (box, g, scale)
-        if handling == BOX_CENTRE:
-            return (OUTCOME_CENTRE if g.updated else g.status.value), bool(g.updated), g
+        g = self._gated_update(tr.ukf, box)
+        tr.step_box = (box, g)
         return g.status.value, bool(g.updated), g
 
     def _predict(self, tr: _Track, t: float) -> None:
@@ -1026,9 +1018,7 @@ class ImageLoop:
                                              SOURCE_DETECTOR, outcome, updated, partial)
         return events
 
-    def _gated_update(
-        self, ukf: PoseUKF, box: np.ndarray, noise_scale: np.ndarray | None = None
-    ) -> GateResult:
+    def _gated_update(self, ukf: PoseUKF, box: np.ndarray) -> GateResult:
         """Gate and apply ``box`` with the truncated-box rule (see :func:`measured_box_in_view`).
 
         The filter's gate runs the paper's edge z-tests on the *predicted* box and ``S``. A
@@ -1037,12 +1027,12 @@ class ImageLoop:
         threshold, the object is not truncated and the box updates the filter; otherwise (the
         box touches the border, so it may be cut) it does not.
         """
-        g = ukf.update(box, noise_scale=noise_scale)
+        g = ukf.update(box)
         if g.status is GateStatus.NEAR_EDGE and not g.updated:
             cfg = self._ukf_config
             if measured_box_in_view(box, np.asarray(ukf.obj.noise.meas_std, float), self.camera,
-                                    cfg.edge_z, cfg.edge_margin_px):
-                g = ukf.update(box, force=True, noise_scale=noise_scale)
+                                    cfg.gate.edge_z, cfg.gate.edge_margin_px):
+                g = ukf.update(box, force=True)
         return g
 
     def _mirror(self, tr: _Track, t: float) -> None:
@@ -1054,9 +1044,9 @@ class ImageLoop:
                 or not be.mirror_enabled(tr.ukf, tr.obj, tr.cam)):
             tr.mirror.reset()
             return
-        box, res, scale = tr.step_box if tr.step_box is not None else (None, None, None)
+        box, res = tr.step_box if tr.step_box is not None else (None, None)
         tr.ukf = be.mirror_step(tr.mirror, tr.ukf, tr.obj, t, tr.step_dt, tr.step_cam_prev,
-                                tr.cam, box, res, scale)
+                                tr.cam, box, res)
 
     def _estimate(
         self, frame: int, t: float, tr: _Track, status: str, m: LoopMeasurement | None
