@@ -235,13 +235,14 @@ def _inside(path: Path, folder: Path) -> bool:
 
 def backend_from_args(args: argparse.Namespace, *, image_loop: bool) -> BackendConfig:
     """The back-end settings the options ask for (the configs validate the values)."""
-    from raptor.filter import UKFConfig
+    from raptor.filter import GateConfig, UKFConfig
     from raptor.pipeline import BackendConfig
     from raptor.pipeline.ego import resolve_ego_poses
 
-    ukf = UKFConfig(update_near_edge=not image_loop)
+    gate = GateConfig(update_near_edge=not image_loop)
     if args.gate_prob is not None:
-        ukf = dataclasses.replace(ukf, gate_probability=args.gate_prob)
+        gate = dataclasses.replace(gate, probability=args.gate_prob)
+    ukf = UKFConfig(gate=gate)
     base = BackendConfig()
     return BackendConfig(
         ukf=ukf,

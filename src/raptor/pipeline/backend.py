@@ -109,7 +109,7 @@ class GateLog:
         outcome: (k,) str: an :class:`~raptor.pipeline.track.Outcome` value.
         d2: (k,) squared Mahalanobis distance of gated boxes (NaN otherwise).
         updated: (k,) bool: the box updated a running filter (``accepted``, and ``near_edge``
-            when ``UKFConfig.update_near_edge``); False for boxes that started a filter.
+            when ``UKFConfig.gate.update_near_edge``); False for boxes that started a filter.
     """
 
     frame: np.ndarray
@@ -160,8 +160,8 @@ class TrackingSummary:
         objects: distinct objects started.
         rows_tracking, rows_predicted, rows_lost: poses rows by status.
         boxes: boxes received; accepted: boxes that updated a running filter (gate status
-            ``accepted``, or ``near_edge`` with ``UKFConfig.update_near_edge``); rejected: gated
-            boxes that did not update it; initialised / reinitialised: boxes that started /
+            ``accepted``, or ``near_edge`` with ``UKFConfig.gate.update_near_edge``);
+            rejected: gated boxes that did not update it; initialised / reinitialised: boxes that started /
             re-started a filter; ignored: boxes before the object's init frame or of a lost
             object when ``reacquire`` is off.
     """

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from raptor.errors import InputError
-from raptor.filter import UKFConfig
+from raptor.filter import GateConfig, UKFConfig
 from raptor.frontend.detect.checks import DetectionCheckConfig
 
 
@@ -156,7 +156,7 @@ class BackendConfig:
 
 def _image_backend() -> BackendConfig:
     # an image front-end may return boxes cut by the border: do not update with them
-    return BackendConfig(ukf=UKFConfig(update_near_edge=False))
+    return BackendConfig(ukf=UKFConfig(gate=GateConfig(update_near_edge=False)))
 
 
 @dataclass(frozen=True)

@@ -436,9 +436,9 @@ class ObjectTrack:
         assert ukf is not None
         g = ukf.update(box)
         if self.setup.truncation_test and g.status is GateStatus.NEAR_EDGE and not g.updated:
-            cfg = self.setup.config.ukf
+            gate = self.setup.config.ukf.gate
             if measured_box_in_view(box, np.asarray(ukf.obj.noise.meas_std, float),
-                                    self.setup.camera, cfg.edge_z, cfg.edge_margin_px):
+                                    self.setup.camera, gate.edge_z, gate.edge_margin_px):
                 g = ukf.update(box, force=True)
         self._step.box, self._step.gate = box, g
         return g
