@@ -1,9 +1,9 @@
 """The ``raptor`` command line.
 
-Each subcommand lives in its own module in this package and exposes two functions::
+Each subcommand lives in its own module in this package and exposes::
 
-    def add_parser(subparsers: argparse._SubParsersAction) -> None
-        # registers the subcommand and calls parser.set_defaults(run=run)
+    NAME, HELP, DESCRIPTION: str          # the subcommand's name, one-line help, description
+    def add_arguments(parser: argparse.ArgumentParser) -> None
     def run(args: argparse.Namespace) -> int
         # converts args to typed config, calls the library, prints
 
@@ -48,7 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
             if exc.name == f"raptor.cli.{name}":
                 continue  # subcommand not available in this build
             raise
-        module.add_parser(subparsers)
+        sub = subparsers.add_parser(module.NAME, help=module.HELP,
+                                    description=module.DESCRIPTION)
+        module.add_arguments(sub)
+        sub.set_defaults(run=module.run)
     return parser
 
 

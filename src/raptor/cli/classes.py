@@ -10,20 +10,21 @@ from raptor.objects import ObjectClass, builtin_classes, load_objects
 HELP = "list the built-in object classes, or those of an objects.yaml"
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "classes",
-        help=HELP,
-        description=HELP + ": size (m), symmetry axis, up axis, number of points, dynamics, "
-        "detection aspect-ratio bounds.",
-    )
+#: The subcommand: its name, one-line help and description.
+NAME = "classes"
+DESCRIPTION = (
+    HELP + ": size (m), symmetry axis, up axis, number of points, dynamics, "
+    "detection aspect-ratio bounds."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--objects",
         type=Path,
         metavar="FILE",
         help="an objects.yaml to list instead of the built-in library",
     )
-    parser.set_defaults(run=run)
 
 
 def format_table(classes: dict[str, ObjectClass]) -> str:

@@ -13,17 +13,16 @@ from pathlib import Path
 
 from raptor.cli._common import parse_key_values
 
+#: The subcommand: its name, one-line help and description.
+NAME = "detect"
+HELP = "run a 2D detector on a sequence, an image folder or a video"
+DESCRIPTION = """\
+Detect objects in every frame and write detections.csv (frame,class,score,x0,y0,x1,y1; inclusive
+pixels). Frames of an image folder are its images in name order; frames of a video are its
+frames."""
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "detect",
-        help="run a 2D detector on a sequence, an image folder or a video",
-        description=(
-            "Detect objects in every frame and write detections.csv "
-            "(frame,class,score,x0,y0,x1,y1; inclusive pixels). Frames of an image folder are "
-            "its images in name order; frames of a video are its frames."
-        ),
-    )
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("source", type=Path, metavar="SEQ|IMAGE_DIR|VIDEO")
     parser.add_argument("--out", type=Path, required=True, metavar="detections.csv")
     parser.add_argument(
@@ -52,7 +51,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--video", type=Path, default=None, metavar="OUT.mp4",
                         help="write an overlay video")
     parser.add_argument("--show", action="store_true", help="display the overlay")
-    parser.set_defaults(run=run)
 
 
 def _parse_map(items: list[str]) -> dict[str, str]:

@@ -13,17 +13,15 @@ from pathlib import Path
 from raptor.cli._common import parse_key_values
 from raptor.errors import InputError
 
+#: The subcommand: its name, one-line help and description.
+NAME = "evaluate"
+HELP = "compare tracked poses with a sequence's ground truth"
+DESCRIPTION = """\
+Match POSES.csv rows to SEQ/gt.csv by (frame, object_id) and report translation, rotation, in-
+plane / depth errors, coverage and the 5deg5cm share per object, per class and overall."""
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "evaluate",
-        help="compare tracked poses with a sequence's ground truth",
-        description=(
-            "Match POSES.csv rows to SEQ/gt.csv by (frame, object_id) and report translation, "
-            "rotation, in-plane / depth errors, coverage and the 5deg5cm share per object, per "
-            "class and overall."
-        ),
-    )
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "sequence", type=Path, metavar="SEQ", help="sequence directory (with gt.csv)"
     )
@@ -48,7 +46,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="for evaluation only, treat CLASS as symmetric about AXIS (x, y, z) or as not "
         "symmetric (none); repeatable, e.g. --symmetric quadrotor=z",
     )
-    parser.set_defaults(run=run)
 
 
 def parse_symmetric(items: list[str]) -> dict[str, str]:

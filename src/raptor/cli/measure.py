@@ -13,17 +13,16 @@ from pathlib import Path
 from raptor.cli._common import parse_key_values
 from raptor.errors import InputError
 
+#: The subcommand: its name, one-line help and description.
+NAME = "measure"
+HELP = "track angled boxes through a sequence's images (front-end) -> boxes.csv"
+DESCRIPTION = """\
+Follow each object of SEQ (from init.csv, or --init-box) through SEQ/images with an angled-box
+tracker and write boxes.csv (frame,timestamp,object_id,class,cx,cy,w,h,angle,score). Frames
+where the tracker's score is below --min-score get no row."""
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "measure",
-        help="track angled boxes through a sequence's images (front-end) -> boxes.csv",
-        description=(
-            "Follow each object of SEQ (from init.csv, or --init-box) through SEQ/images with an "
-            "angled-box tracker and write boxes.csv (frame,timestamp,object_id,class,cx,cy,w,h,"
-            "angle,score). Frames where the tracker's score is below --min-score get no row."
-        ),
-    )
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("sequence", type=Path, metavar="SEQ", help="sequence directory")
     parser.add_argument("--out", type=Path, required=True, metavar="FILE",
                         help="output boxes.csv")
@@ -42,7 +41,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the initial-box noise")
     parser.add_argument("--min-score", type=float, default=0.3, metavar="S",
                         help="drop frames with a tracker score below S (default 0.3)")
-    parser.set_defaults(run=run)
 
 
 def parse_init_box(text: str) -> tuple[float, float, float, float, float]:

@@ -78,23 +78,22 @@ def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "simulate",
-        help="write a simulated sequence with exact ground truth",
-        description=(
-            "Simulate a drone or tabletop scene and write a sequence directory: camera.yaml, "
-            "objects.yaml, frames.csv, gt.csv, init.csv (ground truth at the first frame in view "
-            "plus translation noise), boxes.csv (noisy min-area boxes of the projected object "
-            "points) and camera_poses.txt (ego trajectory, TUM). Deterministic for a seed."
-        ),
-    )
+#: The subcommand: its name, one-line help and description.
+NAME = "simulate"
+HELP = "write a simulated sequence with exact ground truth"
+DESCRIPTION = """\
+Simulate a drone or tabletop scene and write a sequence directory: camera.yaml, objects.yaml,
+frames.csv, gt.csv, init.csv (ground truth at the first frame in view plus translation noise),
+boxes.csv (noisy min-area boxes of the projected object points) and camera_poses.txt (ego
+trajectory, TUM). Deterministic for a seed."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_sim_arguments(parser)
     parser.add_argument(
         "--out", type=Path, required=True, metavar="SEQ", help="output sequence directory"
     )
     add_render_arguments(parser)
-    parser.set_defaults(run=run)
 
 
 def add_render_arguments(parser: argparse.ArgumentParser) -> None:

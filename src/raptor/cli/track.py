@@ -25,17 +25,19 @@ if TYPE_CHECKING:
     from raptor.pipeline.outdir import RunDirectory
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "track",
-        help="track objects of a sequence from its angled boxes (back-end UKF)",
-        description=(
-            "Track every object of SEQ with one on-manifold UKF per object_id, from SEQ/boxes.csv "
-            "(or --boxes). Writes OUT/poses.csv (status tracking / predicted / lost and per-axis "
-            "standard deviations) and OUT/tum/<object_id>.txt; evaluates against SEQ/gt.csv when "
-            "present."
-        ),
-    )
+#: The subcommand: its name, one-line help and description.
+NAME = "track"
+HELP = "track objects from recorded boxes (back-end) or from images (the whole loop)"
+DESCRIPTION = """\
+Track every object of SEQ with one on-manifold UKF per object_id: from SEQ/boxes.csv (or --boxes:
+boxes mode), or with the whole image loop (detector, tracker, filter) on a sequence's images, an
+image folder, a video, a camera index or a ROS 1/2 bag. Writes OUT/poses.csv (status tracking /
+predicted / lost and per-axis standard deviations) and OUT/tum/<object_id>.txt; evaluates against
+SEQ/gt.csv when present. OUT belongs to one run: a second run on it fails, and the outputs of an
+earlier run are replaced only with --overwrite."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("sequence", type=Path, metavar="SEQ", help="sequence directory")
     parser.add_argument("--out", type=Path, required=True, metavar="OUT", help="output directory")
     parser.add_argument(
@@ -71,7 +73,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "without it such an OUT is refused",
     )
     _add_image_args(parser)
-    parser.set_defaults(run=run)
 
 
 def _add_image_args(parser: argparse.ArgumentParser) -> None:

@@ -10,17 +10,16 @@ import argparse
 import sys
 from pathlib import Path
 
+#: The subcommand: its name, one-line help and description.
+NAME = "train-detector"
+HELP = "train the built-in 2D detector on a YOLO dataset (train extra)"
+DESCRIPTION = """\
+Train raptor's anchor-free detector on DATA (a folder with data.yaml, images/{train,val},
+labels/{train,val}) with torch on the CPU and export it to ONNX (YOLOv8 output layout, class
+names in the metadata)."""
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "train-detector",
-        help="train the built-in 2D detector on a YOLO dataset (train extra)",
-        description=(
-            "Train raptor's anchor-free detector on DATA (a folder with data.yaml, "
-            "images/{train,val}, labels/{train,val}) with torch on the CPU and export it to "
-            "ONNX (YOLOv8 output layout, class names in the metadata)."
-        ),
-    )
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("data", type=Path, metavar="DATA", help="dataset folder or data.yaml")
     parser.add_argument("--out", type=Path, required=True, metavar="model.onnx")
     parser.add_argument("--epochs", type=int, default=30)
@@ -40,7 +39,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                              "as often (1 = uniform epochs; default 3)")
     parser.add_argument("--small-px", type=float, default=24.0, metavar="PX",
                         help="longer box side (input px) under which a box counts as small")
-    parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -159,11 +159,13 @@ class TrackingSummary:
         frames: frames processed.
         objects: distinct objects started.
         rows_tracking, rows_predicted, rows_lost: poses rows by status.
-        boxes: boxes received; accepted: boxes that updated a running filter (gate status
-            ``accepted``, or ``near_edge`` with ``UKFConfig.gate.update_near_edge``);
-            rejected: gated boxes that did not update it; initialised / reinitialised: boxes that started /
-            re-started a filter; ignored: boxes before the object's init frame or of a lost
-            object when ``reacquire`` is off.
+        boxes: boxes received.
+        accepted: boxes that updated a running filter (gate status ``accepted``, or
+            ``near_edge`` with ``UKFConfig.gate.update_near_edge``).
+        rejected: gated boxes that did not update it.
+        initialised, reinitialised: boxes that started / re-started a filter.
+        ignored: boxes before the object's init frame, or of a lost object when ``reacquire``
+            is off.
     """
 
     frames: int
