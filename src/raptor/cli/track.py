@@ -20,8 +20,11 @@ import numpy as np
 from raptor.errors import InputError
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping
+
     from raptor.io import BoxTable, PoseTable, Sequence
     from raptor.pipeline import BackendConfig, BoxBackend, FrameRecord
+    from raptor.pipeline.frames import FrameStamp
     from raptor.pipeline.outdir import RunDirectory
 
 
@@ -120,7 +123,14 @@ def _add_image_args(parser: argparse.ArgumentParser) -> None:
                    help="write an overlay video (boxes mode: needs the sequence's images)")
     g.add_argument("--show", action="store_true", help="show the overlay in a window")
     g.add_argument("--bag-out", type=Path, default=None, metavar="BAG",
-                   help="also write the poses as a bag (PoseWithCovarianceStamped per object)")
+                   help="also write the poses as a bag: PoseWithCovarianceStamped and the class "
+                   "(std_msgs/String) per object, stamped exactly as the input images. BAG.bag: "
+                   "ROS 1; BAG.mcap: MCAP; another path: a ROS 2 bag folder (sqlite3)")
+    g.add_argument("--bag-format", choices=("ros1", "ros2", "mcap"), default=None,
+                   help="format of --bag-out instead of the one its path implies")
+    g.add_argument("--frame-id", default=None, metavar="ID",
+                   help="frame_id of the --bag-out messages (default: the input bag's image "
+                   "header frame_id, else camera)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,6 +144,8 @@ class Outputs:
     show: bool = False
     bag_out: Path | None = None
     overwrite: bool = False
+    bag_format: str | None = None
+    frame_id: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -223,9 +235,11 @@ def outputs_from_args(args: argparse.Namespace) -> Outputs:
     outputs = Outputs(out=args.out, evaluate=not args.no_eval,
                       symmetric=tuple(parse_symmetric(args.symmetric).items()),
                       video=args.video, show=bool(args.show), bag_out=args.bag_out,
-                      overwrite=args.overwrite)
+                      overwrite=args.overwrite, bag_format=check_bag_out(args),
+                      frame_id=args.frame_id)
     for path, option in ((outputs.bag_out, "--bag-out"), (outputs.video, "--video")):
-        if path is not None and not _inside(path, outputs.out):
+        ros2_folder = option == "--bag-out" and path is not None and path.is_dir()
+        if path is not None and not _inside(path, outputs.out) and not ros2_folder:
             check_output_file(path, option, overwrite=outputs.overwrite)
     return outputs
 
@@ -400,21 +414,56 @@ def _finish_tum(run_dir: RunDirectory, poses: PoseTable) -> dict[int, Path]:
     return {oid: run_dir.final("tum") / p.name for oid, p in written.items()}
 
 
-def write_bag(outputs: Outputs, poses: PoseTable) -> None:
-    """The poses as a bag (``--bag-out``), written under its partial name and renamed."""
+def check_bag_out(args: argparse.Namespace) -> str | None:
+    """The format of ``--bag-out`` (``ros1`` | ``ros2`` | ``mcap``; None without it), checked
+    before the run: the path and ``--bag-format`` agree; an existing folder is replaced only
+    with ``--overwrite`` and only when it is a ROS 2 bag (metadata.yaml)."""
+    bag, fmt, frame_id = args.bag_out, args.bag_format, args.frame_id
+    if bag is None:
+        if fmt is not None or frame_id is not None:
+            raise InputError("--bag-format and --frame-id apply to --bag-out, which is not given")
+        return None
+    from raptor.pipeline.rosbag import bag_format_for
+
+    resolved = bag_format_for(bag, fmt)
+    if bag.is_dir():
+        if not args.overwrite:
+            raise InputError("--bag-out exists (pass --overwrite to replace it)", bag)
+        if not (bag / "metadata.yaml").is_file():
+            raise InputError("--bag-out names a folder that is not a ROS 2 bag (no "
+                             "metadata.yaml): not replacing it", bag)
+    return resolved
+
+
+def write_bag(outputs: Outputs, poses: PoseTable,
+              stamps: Mapping[int, FrameStamp] | None = None) -> None:
+    """The poses as a bag (``--bag-out``), written in a staging folder next to it and moved to
+    its name when complete. ``stamps`` (frame index -> the input frame's exact stamp and frame
+    id, from a :class:`~raptor.pipeline.sinks.StampSink`) stamp the messages; without them (boxes
+    mode) the rows' timestamps are converted to ns once."""
     if outputs.bag_out is None:
         return
     import os
     import shutil
 
-    from raptor.pipeline.rosbag import write_pose_bag
+    from raptor.pipeline.rosbag import bag_format_for, write_pose_bag
 
-    staged = staged_path(outputs.bag_out)
-    topics = write_pose_bag(staged, poses)
-    if outputs.bag_out.is_dir():
-        shutil.rmtree(outputs.bag_out)
-    os.replace(staged, outputs.bag_out)
-    print(f"wrote {outputs.bag_out} ({', '.join(topics.values()) or 'no poses'})")
+    bag = outputs.bag_out
+    fmt = bag_format_for(bag, outputs.bag_format)
+    staging = staged_path(bag)
+    if staging.is_dir():
+        shutil.rmtree(staging)
+    elif staging.exists():
+        staging.unlink()
+    staging.mkdir(parents=True)
+    topics = write_pose_bag(staging / bag.name, poses, outputs.frame_id, bag_format=fmt,
+                            stamps=stamps)
+    if bag.is_dir():
+        shutil.rmtree(bag)
+    os.replace(staging / bag.name, bag)
+    staging.rmdir()
+    print(f"wrote {bag} ({fmt}; {', '.join(topics.values()) or 'no poses'}, with a "
+          "class topic per object)")
 
 
 def evaluate_and_report(sequence: Sequence | None, poses: PoseTable, outputs: Outputs,

@@ -21,11 +21,14 @@ from raptor.cli.track import (
 from raptor.errors import InputError
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping
+
     from raptor.camera import Camera
     from raptor.frontend.detect import Detector
     from raptor.io import PoseTable, Sequence
     from raptor.objects import ObjectClass
     from raptor.pipeline import LoopConfig, LoopResult, LoopSink
+    from raptor.pipeline.frames import FrameStamp
     from raptor.pipeline.loop import ImageLoop
     from raptor.pipeline.outdir import RunDirectory
     from raptor.pipeline.sinks import OverlaySink
@@ -136,8 +139,11 @@ def _run_loop(job: ImageJob, loop: ImageLoop, source: FrameSource, run_dir: RunD
               seq: Sequence | None, det_text: str, show_progress: bool) -> int:
     from raptor.cli._common import progress
     from raptor.io import read_poses
+    from raptor.pipeline.sinks import StampSink
 
     sinks, overlay = _sinks(job.outputs, run_dir, source.camera, loop.classes, seq)
+    stamps = StampSink()  # each frame's exact input stamp and frame id, for --bag-out
+    sinks.insert(0, stamps)  # first: every frame poses.csv has, also when interrupted
     ego = job.loop.backend.ego_poses
     print(f"input: {source.description}; detector: {det_text}; tracker: {job.loop.tracker}"
           + (f"; ego poses: {ego}" if ego else ""), flush=True)
@@ -155,22 +161,23 @@ def _run_loop(job: ImageJob, loop: ImageLoop, source: FrameSource, run_dir: RunD
         commit_staged(job.outputs.video, overlay.path)
     if result is None:
         poses = read_poses(run_dir.final("poses.csv"))
-        _finish(job.outputs, run_dir, poses)
+        _finish(job.outputs, run_dir, poses, stamps.stamps)
         print(f"raptor track: interrupted after {len(set(poses.frame.tolist()))} frames; the "
               "outputs cover those frames", file=sys.stderr)
         return 130
-    _finish(job.outputs, run_dir, result.poses)
+    _finish(job.outputs, run_dir, result.poses, stamps.stamps)
     _report(result, loop, overlay, job.outputs)
     evaluate_and_report(seq, result.poses, job.outputs, run_dir)
     return 0
 
 
-def _finish(outputs: Outputs, run_dir: RunDirectory, poses: PoseTable) -> None:
+def _finish(outputs: Outputs, run_dir: RunDirectory, poses: PoseTable,
+            stamps: Mapping[int, FrameStamp]) -> None:
     from raptor.pipeline import write_tum_files
 
     write_tum_files(poses, run_dir.partial("tum"))
     run_dir.commit("tum")
-    write_bag(outputs, poses)
+    write_bag(outputs, poses, stamps)
 
 
 def _classes(seq: Sequence | None, objects: Path | None) -> dict[str, ObjectClass]:

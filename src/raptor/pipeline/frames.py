@@ -4,7 +4,10 @@ A leaf of the pipeline's input side: :mod:`raptor.pipeline.sources` (files, vide
 :mod:`raptor.pipeline.rosbag` (ROS bags) both build on it and neither is imported here.
 
 * :class:`Frame` - one image of a source (``index``, ``timestamp`` in seconds, ``image``
-  (H, W, 3) BGR uint8); :class:`SkippedFrame` - a frame a source could not read;
+  (H, W, 3) BGR uint8, and the input's exact ``stamp_ns`` / ``frame_id`` where it has them);
+  :class:`SkippedFrame` - a frame a source could not read;
+* :class:`FrameStamp`, :func:`frame_stamp`, :func:`seconds_to_ns` - the stamp an output message
+  of a frame carries (integer nanoseconds and the camera's frame id);
 * :class:`FrameSource` - the protocol every source follows; :class:`SourceBase` - the shared
   implementation (camera, image-size check, skip bookkeeping, context manager);
 * :func:`decode_image`, :func:`read_image`, :func:`to_bgr8` - image decoding to BGR uint8;
@@ -28,11 +31,14 @@ from raptor.errors import InputError
 __all__ = [
     "Frame",
     "FrameSource",
+    "FrameStamp",
     "SkippedFrame",
     "SourceBase",
     "check_image_size",
     "decode_image",
+    "frame_stamp",
     "read_image",
+    "seconds_to_ns",
     "to_bgr8",
 ]
 
@@ -52,11 +58,41 @@ class Frame:
             a skipped unreadable frame leaves a gap).
         timestamp: seconds (strictly increasing along a source).
         image: (H, W, 3) BGR uint8 image, H = camera.height, W = camera.width.
+        stamp_ns: the input's own stamp in integer nanoseconds, exactly as it came (a ROS
+            message's header stamp), or None where the input has none (sequences, videos,
+            folders, cameras: :func:`frame_stamp` converts ``timestamp`` once). ``timestamp`` is
+            the float used for the filtering and the CSV outputs; outputs that must match the
+            input's stamps (bags) use this.
+        frame_id: the input's coordinate frame of the camera (a ROS header's ``frame_id``), or
+            None where the input does not name one.
     """
 
     index: int
     timestamp: float
     image: np.ndarray
+    stamp_ns: int | None = None
+    frame_id: str | None = None
+
+
+@dataclass(frozen=True)
+class FrameStamp:
+    """The stamp of a frame's output messages: integer nanoseconds and the camera's frame id
+    (None: the input named none)."""
+
+    ns: int
+    frame_id: str | None = None
+
+
+def seconds_to_ns(t: float) -> int:
+    """A timestamp in seconds as integer nanoseconds (rounded to the nearest)."""
+    return round(float(t) * 1e9)
+
+
+def frame_stamp(frame: Frame) -> FrameStamp:
+    """The stamp output messages of ``frame`` carry: the input's exact ``stamp_ns`` when it has
+    one, else ``timestamp`` converted to nanoseconds once; and the input's ``frame_id``."""
+    ns = frame.stamp_ns if frame.stamp_ns is not None else seconds_to_ns(frame.timestamp)
+    return FrameStamp(int(ns), frame.frame_id)
 
 
 @dataclass(frozen=True)

@@ -5,20 +5,27 @@
   ``sensor_msgs/CompressedImage`` (JPEG / PNG), with the intrinsics from a
   ``sensor_msgs/CameraInfo`` topic (plumb_bob) or a camera.yaml.
 * :func:`write_pose_bag` - tracking output as ``geometry_msgs/PoseWithCovarianceStamped``, one
-  topic per object (``/raptor/object_<id>/pose``).
+  topic per object (``/raptor/object_<id>/pose``), and the object's class as ``std_msgs/String``
+  (``/raptor/object_<id>/class``); ROS 1, ROS 2 sqlite3 or MCAP (:func:`bag_format_for`).
 * :func:`write_image_bag` - a bag of images and CameraInfo (tests, examples).
 
-Timestamps: a frame's timestamp is its header stamp (seconds), or the bag's receive time when the
-stamp is zero. Bags written here use the same time for both.
+Timestamps: a frame's ``timestamp`` is its header stamp (float seconds), or the bag's receive
+time when the stamp is zero; its ``stamp_ns`` and ``frame_id`` are the header's, exact (integer
+nanoseconds), so the pose messages of a frame carry the very stamp of its image message.
+Bags written here use the header stamp as the record time too.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterable, Iterator
+import os
+import shutil
+import tempfile
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import cv2
 import numpy as np
@@ -26,18 +33,32 @@ import numpy as np
 from raptor.camera import Camera, load_camera
 from raptor.errors import InputError, require
 from raptor.io import PoseTable
-from raptor.pipeline.frames import Frame, SourceBase, decode_image
+from raptor.pipeline.frames import (
+    Frame,
+    FrameStamp,
+    SourceBase,
+    decode_image,
+    frame_stamp,
+    seconds_to_ns,
+)
 
 __all__ = [
+    "BAG_FORMATS",
     "CAMERA_INFO_TYPE",
     "COMPRESSED_IMAGE_TYPE",
+    "DEFAULT_FRAME_ID",
     "IMAGE_TYPE",
     "POSE_TYPE",
+    "STRING_TYPE",
+    "BagFormat",
     "BagSource",
     "BagTopic",
+    "bag_format_for",
     "camera_from_camera_info",
+    "class_topic",
     "image_from_msg",
     "list_topics",
+    "pose_stamps",
     "pose_topic",
     "write_image_bag",
     "write_pose_bag",
@@ -49,6 +70,12 @@ IMAGE_TYPE = "sensor_msgs/msg/Image"
 COMPRESSED_IMAGE_TYPE = "sensor_msgs/msg/CompressedImage"
 CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 POSE_TYPE = "geometry_msgs/msg/PoseWithCovarianceStamped"
+STRING_TYPE = "std_msgs/msg/String"
+#: Output bag formats: ROS 1 ``.bag``; ROS 2 folder (sqlite3); MCAP (ROS 2 MCAP storage).
+BagFormat = Literal["ros1", "ros2", "mcap"]
+BAG_FORMATS: tuple[str, ...] = ("ros1", "ros2", "mcap")
+#: frame_id of output messages when neither the input nor the caller names one.
+DEFAULT_FRAME_ID = "camera"
 _IMAGE_TYPES = (IMAGE_TYPE, COMPRESSED_IMAGE_TYPE)
 _PLUMB_BOB = ("plumb_bob", "radtan", "")
 
@@ -82,10 +109,17 @@ def _stamp_seconds(msg: Any) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
-def _stamp(store: Any, t: float) -> Any:
-    if not np.isfinite(t) or t < 0:
-        raise ValueError(f"ROS time stamps must be finite and >= 0, got {t}")
-    ns = round(t * 1e9)
+def _header_ns(msg: Any) -> int:
+    """A message's header stamp as exact integer nanoseconds."""
+    stamp = msg.header.stamp
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _stamp(store: Any, ns: int) -> Any:
+    """A ``builtin_interfaces/Time`` of integer nanoseconds (>= 0)."""
+    ns = int(ns)
+    if ns < 0:
+        raise ValueError(f"ROS time stamps must be >= 0, got {ns} ns")
     Time = store.types["builtin_interfaces/msg/Time"]
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
@@ -261,7 +295,10 @@ class BagSource(SourceBase):
         camera_yaml: calibration file used when no CameraInfo topic is given.
 
     Messages that do not decode are skipped with a warning (``skipped``). Frame indices are
-    0, 1, 2, ... in message order.
+    0, 1, 2, ... in message order. Each frame's ``stamp_ns`` and ``frame_id`` are its message's
+    header stamp (exact integer ns; the receive time when the stamp is zero) and frame id; a
+    ``timestamp`` that does not increase is moved 1 ns past the previous one, ``stamp_ns`` is
+    left as the message has it.
     """
 
     def __init__(
@@ -337,33 +374,80 @@ class BagSource(SourceBase):
                     self._skip(index, where, reason)
                     continue
                 self._check(image, where)
-                t = _stamp_seconds(msg)
-                if t == 0.0:
-                    t = t_ns * 1e-9
+                t, stamp_ns = _stamp_seconds(msg), _header_ns(msg)
+                if stamp_ns == 0:
+                    t, stamp_ns = t_ns * 1e-9, int(t_ns)
                 if t <= last_t:
                     log.warning(
                         "%s: time stamp %.9f does not increase; using the previous + 1 ns", where, t
                     )
                     t = last_t + 1e-9
                 last_t = t
-                yield Frame(index, t, image)
+                frame_id = str(msg.header.frame_id) or None
+                yield Frame(index, t, image, stamp_ns=stamp_ns, frame_id=frame_id)
 
 
 # ----------------------------------------------------------------------------------- writing
 
 
-def _writer(path: Path, version: int, storage: str) -> Any:
+def bag_format_for(path: str | Path, bag_format: str | None = None) -> BagFormat:
+    """The format of an output bag at ``path``: ``bag_format`` (``ros1`` | ``ros2`` | ``mcap``)
+    when given, else by the path: ``x.bag`` -> ros1; ``x.mcap`` -> mcap (one MCAP file); any
+    other path -> ros2 (a ROS 2 bag folder, sqlite3 storage). ``mcap`` with a path that is not
+    ``.mcap`` is a ROS 2 bag folder with MCAP storage.
+
+    Raises:
+        InputError: an unknown format, a ``.db3`` path (a sqlite3 bag is a folder), or a format
+            that contradicts the ``.bag`` / ``.mcap`` suffix.
+    """
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if bag_format is not None and bag_format not in BAG_FORMATS:
+        raise InputError(f"bag format {bag_format!r} is not one of {', '.join(BAG_FORMATS)}")
+    if suffix == ".db3":
+        raise InputError("a ROS 2 sqlite3 bag is a folder: name the folder (no .db3), or use "
+                         ".bag (ROS 1) or .mcap", p)
+    by_path: BagFormat | None = (
+        "ros1" if suffix == ".bag" else "mcap" if suffix == ".mcap" else None
+    )
+    if bag_format is None:
+        return by_path or "ros2"
+    if by_path is not None and by_path != bag_format:
+        raise InputError(f"bag format {bag_format} contradicts the {suffix} suffix (which is "
+                         f"{by_path}): change one", p)
+    return cast(BagFormat, bag_format)
+
+
+def _version(bag_format: BagFormat) -> int:
+    return 1 if bag_format == "ros1" else 2
+
+
+@contextmanager
+def _writer(path: Path, bag_format: BagFormat) -> Iterator[Any]:
+    """A rosbags writer for a new bag at ``path``: ROS 1, a ROS 2 folder (sqlite3, or MCAP
+    storage), or for ``mcap`` with a ``.mcap`` path that single MCAP file."""
     rb = _rosbags()
     if path.exists():
         raise InputError("the output bag already exists (not overwriting)", path)
-    if version == 1:
-        return rb.rosbag1.Writer(path)
-    if version == 2:
-        plugin = rb.rosbag2.StoragePlugin.MCAP if storage == "mcap" else (
-            rb.rosbag2.StoragePlugin.SQLITE3
-        )
-        return rb.rosbag2.Writer(path, version=9, storage_plugin=plugin)
-    raise ValueError(f"bag version must be 1 or 2, got {version}")
+    if bag_format == "ros1":
+        with rb.rosbag1.Writer(path) as w1:
+            yield w1
+        return
+    plugin = rb.rosbag2.StoragePlugin
+    storage = plugin.MCAP if bag_format == "mcap" else plugin.SQLITE3
+    if bag_format != "mcap" or path.suffix.lower() != ".mcap":
+        with rb.rosbag2.Writer(path, version=9, storage_plugin=storage) as w2:
+            yield w2
+        return
+    # one .mcap file: the ROS 2 writer makes a folder; keep its MCAP file (self-contained)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.stem}.", dir=path.parent))
+    try:
+        with rb.rosbag2.Writer(tmp / "bag", version=9, storage_plugin=storage) as w3:
+            yield w3
+        (inner,) = (tmp / "bag").glob("*.mcap")
+        os.replace(inner, path)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _serialize(store: Any, msg: Any, msgtype: str, version: int) -> bytes | memoryview:
@@ -374,11 +458,12 @@ def _serialize(store: Any, msg: Any, msgtype: str, version: int) -> bytes | memo
     return out
 
 
-def _header(store: Any, t: float, frame_id: str, seq: int, version: int) -> Any:
+def _header(store: Any, stamp_ns: int, frame_id: str, seq: int, version: int) -> Any:
+    """A ``std_msgs/Header`` stamped ``stamp_ns`` (integer nanoseconds, exact)."""
     Header = store.types["std_msgs/msg/Header"]
     if version == 1:
-        return Header(seq=seq, stamp=_stamp(store, t), frame_id=frame_id)
-    return Header(stamp=_stamp(store, t), frame_id=frame_id)
+        return Header(seq=seq, stamp=_stamp(store, stamp_ns), frame_id=frame_id)
+    return Header(stamp=_stamp(store, stamp_ns), frame_id=frame_id)
 
 
 def write_image_bag(
@@ -398,9 +483,11 @@ def write_image_bag(
     """Write frames as a bag of images plus one CameraInfo per frame.
 
     Args:
-        path: ``x.bag`` for ROS 1; a new directory for ROS 2 (``storage`` sqlite3 or mcap).
-        frames: the frames (BGR uint8); each message is stamped with the frame's timestamp
-            (seconds, >= 0).
+        path: ``x.bag`` for ROS 1; for ROS 2 a new folder (``storage`` sqlite3 or mcap), or an
+            ``x.mcap`` file (storage mcap).
+        frames: the frames (BGR uint8); each message is stamped with the frame's
+            :func:`~raptor.pipeline.frames.frame_stamp` (its ``stamp_ns`` when set, else its
+            timestamp in ns; >= 0) and its ``frame_id`` when set, else ``frame_id``.
         camera: written as CameraInfo (plumb_bob, K, D, width, height, R = I, P = [K | 0]).
         topic: image topic (default ``/camera/image_raw``, ``.../compressed`` when compressed).
         camera_info_topic: None writes no CameraInfo.
@@ -414,7 +501,8 @@ def write_image_bag(
     store = _typestore(version)
     img_type = COMPRESSED_IMAGE_TYPE if compressed else IMAGE_TYPE
     topic = topic or ("/camera/image_raw/compressed" if compressed else "/camera/image_raw")
-    with _writer(p, version, storage) as writer:
+    fmt: BagFormat = "ros1" if version == 1 else "mcap" if storage == "mcap" else "ros2"
+    with _writer(p, fmt) as writer:
         img_conn = writer.add_connection(topic, img_type, typestore=store)
         info_conn = (
             writer.add_connection(camera_info_topic, CAMERA_INFO_TYPE, typestore=store)
@@ -422,18 +510,20 @@ def write_image_bag(
             else None
         )
         for seq, frame in enumerate(frames):
-            hdr = _header(store, frame.timestamp, frame_id, seq, version)
+            stamp = frame_stamp(frame)
+            fid = stamp.frame_id or frame_id
+            hdr = _header(store, stamp.ns, fid, seq, version)
             if compressed:
                 msg = _compressed_image_msg(store, frame, hdr, image_format)
             else:
                 msg = _image_msg(store, frame, hdr, encoding)
-            t_ns = round(frame.timestamp * 1e9)
-            writer.write(img_conn, t_ns, _serialize(store, msg, img_type, version))
+            writer.write(img_conn, stamp.ns, _serialize(store, msg, img_type, version))
             if info_conn is not None:
                 info = _camera_info_msg(
-                    store, camera, _header(store, frame.timestamp, frame_id, seq, version), version
+                    store, camera, _header(store, stamp.ns, fid, seq, version), version
                 )
-                writer.write(info_conn, t_ns, _serialize(store, info, CAMERA_INFO_TYPE, version))
+                writer.write(info_conn, stamp.ns,
+                             _serialize(store, info, CAMERA_INFO_TYPE, version))
     return p
 
 
@@ -489,6 +579,11 @@ def pose_topic(object_id: int, prefix: str = "/raptor") -> str:
     return f"{prefix}/object_{int(object_id)}/pose"
 
 
+def class_topic(object_id: int, prefix: str = "/raptor") -> str:
+    """The class topic of an object: ``/raptor/object_<id>/class`` (``std_msgs/String``)."""
+    return f"{prefix}/object_{int(object_id)}/class"
+
+
 def pose_covariance(position_std: np.ndarray, rotation_std: np.ndarray) -> np.ndarray:
     """(m, 36) row-major 6x6 covariances, diagonal ``[std_x^2 .. std_rz^2]`` (x y z rot_x rot_y
     rot_z), from ``position_std (m, 3)`` m and ``rotation_std (m, 3)`` rad."""
@@ -500,64 +595,97 @@ def pose_covariance(position_std: np.ndarray, rotation_std: np.ndarray) -> np.nd
     return cov.reshape(m, 36)
 
 
+def pose_stamps(
+    poses: PoseTable, stamps: Mapping[int, FrameStamp] | None = None, frame_id: str | None = None
+) -> tuple[np.ndarray, list[str]]:
+    """The stamp (int64 ns) and frame id of each row of ``poses``: the row's frame's entry of
+    ``stamps`` (frame index -> :class:`~raptor.pipeline.frames.FrameStamp`, exact), else the
+    row's timestamp converted once to ns; ``frame_id`` when given, else the stamp's frame id,
+    else ``camera``."""
+    stamps = stamps or {}
+    ns = np.empty(len(poses.frame), dtype=np.int64)
+    fids: list[str] = []
+    for i, (f, t) in enumerate(zip(poses.frame.tolist(), poses.timestamp.tolist(), strict=True)):
+        st = stamps.get(int(f))
+        ns[i] = st.ns if st is not None else seconds_to_ns(t)
+        fids.append(frame_id or (st.frame_id if st is not None else None) or DEFAULT_FRAME_ID)
+    return ns, fids
+
+
+def _covariances(table: PoseTable) -> np.ndarray:
+    if table.position_std is not None and table.rotation_std is not None:
+        cov = pose_covariance(table.position_std, table.rotation_std)
+        return np.where(np.isfinite(cov), cov, 0.0)
+    return np.zeros((len(table), 36))
+
+
+def _pose_msg(store: Any, table: PoseTable, i: int, cov: np.ndarray, header: Any) -> Any:
+    T = store.types
+    px, py, pz = (float(v) for v in table.position[i])
+    qx, qy, qz, qw = (float(v) for v in table.quat_xyzw[i])
+    return T[POSE_TYPE](
+        header=header,
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](
+            pose=T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=px, y=py, z=pz),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+            ),
+            covariance=np.ascontiguousarray(cov, dtype=np.float64),
+        ),
+    )
+
+
 def write_pose_bag(
     path: str | Path,
     poses: PoseTable,
-    frame_id: str = "camera",
-    version: Literal[1, 2] = 1,
+    frame_id: str | None = None,
     *,
+    bag_format: BagFormat | None = None,
+    stamps: Mapping[int, FrameStamp] | None = None,
     topic_prefix: str = "/raptor",
-    storage: Literal["sqlite3", "mcap"] = "sqlite3",
 ) -> dict[int, str]:
     """Write tracking output as ``geometry_msgs/PoseWithCovarianceStamped``, one topic per object
-    (:func:`pose_topic`), one message per row that has a pose (``lost`` rows are left out).
+    (:func:`pose_topic`), one message per row that has a pose (``lost`` rows are left out), and
+    with each a ``std_msgs/String`` of the object's class on :func:`class_topic` (same time).
 
-    The pose is T_cam_obj in ``frame_id`` (the camera frame); the covariance is the 6x6 row-major
-    diagonal of the squared std columns (x, y, z in m^2; rotation about x, y, z in rad^2, the
-    filter's rotation-vector perturbation), or all zeros where the table has no std columns.
-    Stamps are the rows' timestamps (seconds, must be >= 0).
+    The pose is T_cam_obj in the camera frame; the covariance is the 6x6 row-major diagonal of
+    the squared std columns (x, y, z in m^2; rotation about x, y, z in rad^2, the filter's
+    rotation-vector perturbation), or all zeros where the table has no std columns. Stamps and
+    frame ids are :func:`pose_stamps` (``stamps``: frame index -> the input frame's exact stamp);
+    the bag's record time of a message is its header stamp.
+
+    Args:
+        bag_format: ``ros1`` | ``ros2`` | ``mcap``; None: by the path (:func:`bag_format_for`).
 
     Returns:
-        ``{object_id: topic}`` of the topics written.
+        ``{object_id: pose topic}`` of the topics written.
     """
     p = Path(path)
+    fmt = bag_format_for(p, bag_format)
+    version = _version(fmt)
     store = _typestore(version)
-    keep = poses.has_pose & np.isfinite(poses.timestamp)
-    table = poses.take(keep)
-    if np.any(table.timestamp < 0):
+    table = poses.take(poses.has_pose & np.isfinite(poses.timestamp))
+    ns, fids = pose_stamps(table, stamps, frame_id)
+    if np.any(ns < 0):
         raise ValueError("ROS time stamps must be >= 0; shift the timestamps first")
-    if table.position_std is not None and table.rotation_std is not None:
-        cov = pose_covariance(table.position_std, table.rotation_std)
-        cov = np.where(np.isfinite(cov), cov, 0.0)
-    else:
-        cov = np.zeros((len(table), 36))
-    T = store.types
-    Msg, PoseCov, Pose = (
-        T[POSE_TYPE], T["geometry_msgs/msg/PoseWithCovariance"], T["geometry_msgs/msg/Pose"]
-    )
-    Point, Quat = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]
-    order = np.lexsort((table.object_id, table.timestamp))
+    cov = _covariances(table)
+    String = store.types[STRING_TYPE]
     topics: dict[int, str] = {}
-    with _writer(p, version, storage) as writer:
-        conns: dict[int, Any] = {}
+    with _writer(p, fmt) as writer:
+        conns: dict[int, tuple[Any, Any]] = {}
         seqs: dict[int, int] = {}
         for oid in np.unique(table.object_id).tolist():
             topics[oid] = pose_topic(oid, topic_prefix)
-            conns[oid] = writer.add_connection(topics[oid], POSE_TYPE, typestore=store)
+            conns[oid] = (writer.add_connection(topics[oid], POSE_TYPE, typestore=store),
+                          writer.add_connection(class_topic(oid, topic_prefix), STRING_TYPE,
+                                                typestore=store))
             seqs[oid] = 0
-        for i in order.tolist():
-            oid = int(table.object_id[i])
-            t = float(table.timestamp[i])
-            px, py, pz = (float(v) for v in table.position[i])
-            qx, qy, qz, qw = (float(v) for v in table.quat_xyzw[i])
-            msg = Msg(
-                header=_header(store, t, frame_id, seqs[oid], version),
-                pose=PoseCov(
-                    pose=Pose(position=Point(x=px, y=py, z=pz),
-                              orientation=Quat(x=qx, y=qy, z=qz, w=qw)),
-                    covariance=np.ascontiguousarray(cov[i], dtype=np.float64),
-                ),
-            )
+        for i in np.lexsort((table.object_id, ns)).tolist():
+            oid, t = int(table.object_id[i]), int(ns[i])
+            header = _header(store, t, fids[i], seqs[oid], version)
             seqs[oid] += 1
-            writer.write(conns[oid], round(t * 1e9), _serialize(store, msg, POSE_TYPE, version))
+            msg = _pose_msg(store, table, i, cov[i], header)
+            writer.write(conns[oid][0], t, _serialize(store, msg, POSE_TYPE, version))
+            label = String(data=str(table.class_name[i]))
+            writer.write(conns[oid][1], t, _serialize(store, label, STRING_TYPE, version))
     return topics

@@ -1,5 +1,6 @@
 """Sinks of the image loop: poses.csv, boxes.csv and the overlay video, written frame by frame
-(:class:`~raptor.pipeline.loop.LoopSink`)."""
+(:class:`~raptor.pipeline.loop.LoopSink`), and :class:`StampSink`, which keeps each frame's input
+stamp for the outputs that must carry it exactly (bags)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import numpy as np
 
 from raptor.camera import Camera
 from raptor.objects import ObjectClass
+from raptor.pipeline.frames import FrameStamp, frame_stamp
 from raptor.pipeline.track import Status
 
 if TYPE_CHECKING:
@@ -39,6 +41,24 @@ class PoseCsvSink:
 
     def close(self) -> None:
         self._writer.close()
+
+
+class StampSink:
+    """Keeps every frame's :class:`~raptor.pipeline.frames.FrameStamp` (the input's exact stamp
+    in integer ns and its frame id; :func:`~raptor.pipeline.frames.frame_stamp`) by frame index,
+    for outputs written after the run (``--bag-out``: pose messages stamped exactly as the input
+    image messages). ``stamps`` stays readable after ``close`` and after an interrupted run."""
+
+    stage = "io"
+
+    def __init__(self) -> None:
+        self.stamps: dict[int, FrameStamp] = {}
+
+    def write(self, frame: Frame, result: LoopFrameResult) -> None:
+        self.stamps[int(result.frame)] = frame_stamp(frame)
+
+    def close(self) -> None:
+        """Nothing to release; the stamps are kept."""
 
 
 #: Columns of the loop's boxes.csv: the contract's, plus the measurement's source and outcome.

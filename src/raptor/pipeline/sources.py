@@ -2,7 +2,9 @@
 
 Every source is an iterable of :class:`Frame` (``index``, ``timestamp`` in seconds,
 ``image (H, W, 3) BGR uint8``) with a :class:`~raptor.camera.Camera` and, when it is known up
-front, a length. The kinds:
+front, a length. Only bags carry an exact ``stamp_ns`` and a ``frame_id`` (their header's); the
+sources here leave them None, and outputs that need a stamp convert ``timestamp`` once
+(:func:`~raptor.pipeline.frames.frame_stamp`). The kinds:
 
 * :class:`SequenceSource` - the contract's sequence directory (``images/000000.png``,
   timestamps from frames.csv);
