@@ -274,7 +274,8 @@ def test_metrics_json_layout(seq_dir: Path, tmp_path: Path) -> None:
     # per-frame errors file: one row per gt row, empty cells for the lost frame
     rows = (tmp_path / "out" / ERRORS_FILE).read_text().splitlines()
     assert len(rows) == 9
-    assert "3,1,crate,,,," in rows
+    assert "3,1,crate,,,,," in rows  # no errors and no estimate_frame for the lost frame
+    assert rows[0].endswith(",estimate_frame") and rows[1].endswith(",0")
     for name in (PLOT_TRANSLATION, PLOT_ROTATION, PLOT_INPLANE_DEPTH):
         assert (tmp_path / "out" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -286,7 +287,8 @@ def test_no_estimates_gives_nulls(seq_dir: Path, tmp_path: Path) -> None:
     assert report.overall.translation_median_m is None
     write_report(report, tmp_path)
     data = json.loads((tmp_path / METRICS_FILE).read_text())
-    assert data["overall"]["translation_m"] == {"mean": None, "median": None}
+    assert set(data["overall"]["translation_m"].values()) == {None}
+    assert {"mean", "median"} <= set(data["overall"]["translation_m"])
     assert data["overall"]["rotation_deg"]["median"] is None
     assert data["overall"]["frames"] == 8
     assert "-" in format_table(report)
@@ -296,7 +298,9 @@ def test_format_table_rows(seq_dir: Path) -> None:
     sequence, poses = _load(seq_dir)
     table = format_table(evaluate(sequence, poses))
     lines = table.splitlines()
-    assert len(lines) == 2 + 1 + 2 + 2  # header, rule, overall, 2 classes, 2 objects
+    assert len(lines) == 2 + 1 + 2 + 2 + 1  # header, rule, overall, 2 classes, 2 objects, matching
+    assert lines[-1].startswith("matched 7 of 8 estimated rows") and "1 unmatched" in lines[-1]
+    lines = lines[:-1]
     assert lines[2].startswith("overall (pooled)")
     assert any(line.startswith("class can") for line in lines)
     assert any(line.startswith("object 1 (crate)") for line in lines)

@@ -1,8 +1,11 @@
-"""``raptor evaluate SEQ POSES.csv [--out DIR] [--protocol pooled|nocs] [--symmetric CLASS=AXIS]``.
+"""``raptor evaluate SEQ POSES.csv [--out DIR] [--protocol pooled|nocs] [--symmetric CLASS=AXIS]
+[--time-tolerance S]``.
 
-Prints the metrics table (overall, per class, per object); with ``--out`` also writes metrics.json,
-errors.csv and the error CDF plots. (Front-end box evaluation, ``--boxes FILE``, is to be added
-here as a separate option; the pose evaluation does not depend on it.)
+Prints the metrics table (overall, per class, per object) and how the estimated rows were matched
+to gt.csv (by frame, by timestamp, unmatched); with ``--out`` also writes metrics.json, errors.csv
+and the error CDF plots. When POSES.csv has estimates and none of them matches a ground-truth row,
+it stops with an error naming POSES.csv (exit status 2) and writes nothing. ``--boxes FILE`` also
+scores front-end boxes; the pose evaluation does not depend on it.
 """
 
 from __future__ import annotations
@@ -12,13 +15,16 @@ from pathlib import Path
 
 from raptor.cli._common import parse_key_values
 from raptor.errors import InputError
+from raptor.eval.config import TIMESTAMP_TOLERANCE_S
 
 #: The subcommand: its name, one-line help and description.
 NAME = "evaluate"
 HELP = "compare tracked poses with a sequence's ground truth"
 DESCRIPTION = """\
-Match POSES.csv rows to SEQ/gt.csv by (frame, object_id) and report translation, rotation, in-
-plane / depth errors, coverage and the 5deg5cm share per object, per class and overall."""
+Match POSES.csv rows to SEQ/gt.csv by (frame, object_id) where their timestamps agree (within
+--time-tolerance), else by timestamp (a dropped or extra frame shifts the frame numbers), and
+report translation, rotation, in-plane / depth errors, coverage and the 5deg5cm share per object,
+per class and overall, with how many rows matched by frame, by timestamp or not at all."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -45,6 +51,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--symmetric", action="append", default=[], metavar="CLASS=AXIS",
         help="for evaluation only, treat CLASS as symmetric about AXIS (x, y, z) or as not "
         "symmetric (none); repeatable, e.g. --symmetric quadrotor=z",
+    )
+    parser.add_argument(
+        "--time-tolerance", type=float, default=TIMESTAMP_TOLERANCE_S, metavar="S",
+        help="seconds two timestamps may differ and still be the same frame "
+        f"(default {TIMESTAMP_TOLERANCE_S:g})",
     )
 
 
@@ -80,10 +91,13 @@ def run(args: argparse.Namespace) -> int:
     if args.poses is None:
         raise InputError("give POSES.csv (or --boxes FILE)")
 
-    config = EvalConfig(protocol=args.protocol, symmetric_classes=parse_symmetric(args.symmetric))
+    config = EvalConfig(protocol=args.protocol, symmetric_classes=parse_symmetric(args.symmetric),
+                        timestamp_tolerance_s=args.time_tolerance)
     sequence = load_sequence(args.sequence)
     poses = read_poses(args.poses, classes=sequence.classes)
     report = evaluate(sequence, poses, config)
+    if report.matching is not None and report.matching.nothing_matched:
+        raise InputError(report.matching.problem(), args.poses)
     print(format_table(report))
     if args.out is not None:
         paths = write_report(report, args.out)
