@@ -308,8 +308,10 @@ def test_constructor_validation() -> None:
         ObjectClass.from_size("a", (1.0, 1.0, 1.0), "w")
     with pytest.raises(ValueError):
         ObjectClass.from_size("a b", (1.0, 1.0, 1.0))
-    with pytest.raises(ValueError):
-        ObjectClass.from_vertices("a", np.array([[0, 0, 0], [1, 1, 1], [2, 0, 1.0]]))
+    # vertices in any object frame: the bounding-box centre becomes the class's centre
+    off = ObjectClass.from_vertices("a", np.array([[0, 0, 0], [1, 1, 1], [2, 0, 1.0]]))
+    assert off.centre == (1.0, 0.5, 0.5) and not off.is_centred
+    np.testing.assert_array_equal(off.vertices, [[0, 0, 0], [1, 1, 1], [2, 0, 1.0]])
     with pytest.raises(ValueError):
         FilterNoise(meas_std=(1, 1, 1, 1, 0))  # type: ignore[arg-type]
     with pytest.raises(ValueError):
@@ -404,13 +406,16 @@ def test_error_bad_vertices(tmp_path: Path) -> None:
     assert "finite" in err.problem and err.line == 5
     err = _error(tmp_path, GOOD.replace("[0, 0, 1]]", "[0, 1]]"))
     assert "vertex 2" in err.problem
-    err = _error(tmp_path, GOOD.replace("[0, 0, 1]]", "[0, 0, 3]]"))
-    assert "bounding-box centre" in err.problem and "0, 0, 1" in err.problem and err.line == 5
+    # not centred on their bounding box: accepted, the centre (0, 0, 1) kept as the class's offset
+    shifted = load_objects(_write(tmp_path, GOOD.replace("[0, 0, 1]]", "[0, 0, 3]]")))["b"]
+    assert shifted.centre == (0.0, 0.0, 1.0)
+    np.testing.assert_array_equal(shifted.points, [[-1, -1, -2], [1, 1, -2], [0, 0, 2]])
     err = _error(tmp_path, GOOD.replace("[0, 0, 1]]", "[0, 0, -1]]"))
     assert "zero size along z" in err.problem
     # within the tolerance (1e-6 of the size) the vertices are accepted
     near = GOOD.replace("[0, 0, 1]]", "[0, 0, 1.000001]]")
-    assert load_objects(_write(tmp_path, near))["b"].points.shape == (3, 3)
+    near_cls = load_objects(_write(tmp_path, near))["b"]
+    assert near_cls.points.shape == (3, 3) and near_cls.is_centred
 
 
 def test_error_size_and_vertices(tmp_path: Path) -> None:

@@ -26,12 +26,30 @@ The OpenCV calibration / ROS ``camera_info`` layout::
     distortion_coefficients: {rows: 1, cols: 5, data: [k1, k2, p1, p2, k3]}   # optional
 
 A dump of a ROS ``sensor_msgs/CameraInfo`` message (``width``, ``height``, ``K`` (9), ``D``,
-``distortion_model``; ROS 2's lower-case ``k``/``d`` too) is also accepted. Other keys
-(``camera_name``, ``rectification_matrix``, ``projection_matrix``, ``header`` ...) are ignored.
+``distortion_model``, ``P`` (12); ROS 2's lower-case ``k``/``d``/``p`` too) is also accepted. Other
+keys (``camera_name``, ``rectification_matrix``, ``header`` ...) are ignored.
+
+``projection_matrix`` / ``P``: when its left 3 x 3 block differs from the camera matrix and the
+distortion is all zero, the file describes *rectified* images and P's intrinsics (fx', fy', cx',
+cy') are used (its translation column, a stereo baseline, is ignored). With non-zero distortion the
+camera matrix and distortion (raw images) are used and a warning is logged once per file.
+
+Also read (see docs/FORMAT.md):
+
+* OpenCV's ``interactive-calibration`` output (``cameraResolution: [w, h]``, ``cameraMatrix``,
+  ``dist_coeffs``; ``%YAML:1.0`` and ``!!opencv-matrix`` tags) and the OpenCV tutorial's keys
+  (``image_Width``, ``image_Height``, ``Camera_Matrix``, ``Distortion_Coefficients``).
+* A Kalibr camchain (``cam0: {camera_model: pinhole, intrinsics: [fu, fv, pu, pv],
+  distortion_model: radtan, distortion_coeffs: [k1, k2, r1, r2], resolution: [w, h]}``): ``cam0``
+  (or the only camera) unless another is named, ``load_camera(path, camera="cam1")`` or the path
+  ``camchain.yaml#cam1``. ``radtan`` becomes plumb_bob ``[k1, k2, r1, r2, 0]``; ``none`` zero
+  distortion; other models (``equidistant``, ``fov``, ``omni`` ...) are refused.
 """
 
 from __future__ import annotations
 
+import logging
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
@@ -50,12 +68,25 @@ from raptor._yaml import (
     read_yaml_node,
     scalar_text,
 )
-from raptor.errors import InputError
+from raptor.errors import InputError, nums
 
-__all__ = ["Camera", "load_camera", "save_camera"]
+__all__ = ["Camera", "camera_file", "load_camera", "save_camera"]
 
 #: Distortion model names accepted as plumb_bob (5-coefficient Brown-Conrady).
 _PLUMB_BOB_NAMES = frozenset({"plumb_bob", "radtan", "radial-tangential", "brown"})
+
+#: Keys of a camera matrix (OpenCV / ROS / ROS 2 / OpenCV interactive-calibration / tutorial).
+_K_KEYS = ("camera_matrix", "K", "k", "cameraMatrix", "Camera_Matrix")
+#: Keys of the distortion coefficients, in the same order.
+_D_KEYS = ("distortion_coefficients", "D", "d", "dist_coeffs", "Distortion_Coefficients")
+#: Keys of the projection matrix (ROS camera_info), 3 x 4.
+_P_KEYS = ("projection_matrix", "P", "p")
+#: A Kalibr camchain's camera keys.
+_KALIBR_CAM = re.compile(r"^cam\d+$")
+
+_log = logging.getLogger(__name__)
+#: Files whose projection-matrix warning was logged (once per file).
+_WARNED_P: set[str] = set()
 
 #: Iterations of the Newton inverse in :meth:`Camera.undistort_points`.
 _UNDISTORT_MAX_ITER = 20
@@ -375,10 +406,8 @@ def _matrix_values(node: yaml.Node, path: Path, key: str) -> tuple[list[float], 
                 path,
                 line_of(fields["data"]),
             )
-        if key == "camera_matrix" and (rows not in (None, 3) or cols not in (None, 3)):
-            raise InputError(
-                f"camera_matrix must be 3 x 3, got {rows} x {cols}", path, line_of(node)
-            )
+        if key in _K_KEYS and (rows not in (None, 3) or cols not in (None, 3)):
+            raise InputError(f"{key} must be 3 x 3, got {rows} x {cols}", path, line_of(node))
         return values, data_node
     if isinstance(node, yaml.SequenceNode) and node.value and isinstance(
         node.value[0], yaml.SequenceNode
@@ -392,19 +421,44 @@ def _matrix_values(node: yaml.Node, path: Path, key: str) -> tuple[list[float], 
 _Pick = Callable[..., tuple[str, yaml.Node] | None]
 
 
-def load_camera(path: str | Path) -> Camera:
-    """Read a camera.yaml (OpenCV calibration / ROS camera_info keys) or a ROS CameraInfo dump.
+def camera_file(path: str | Path) -> Path:
+    """The file that a camera path names: ``camchain.yaml#cam1`` -> ``camchain.yaml`` (when no
+    file named ``camchain.yaml#cam1`` exists); any other path unchanged. For callers that check
+    that the file exists before :func:`load_camera`."""
+    p = Path(path)
+    if "#" in p.name and not p.is_file():
+        return p.with_name(p.name.rpartition("#")[0])
+    return p
+
+
+def load_camera(path: str | Path, camera: str | None = None) -> Camera:
+    """Read a camera file: camera.yaml (OpenCV calibration / ROS camera_info keys), a ROS
+    CameraInfo dump, an OpenCV interactive-calibration file or a Kalibr camchain.
+
+    Args:
+        path: the file. ``camchain.yaml#cam1`` names a camera of a Kalibr camchain (when no file
+            of that name exists).
+        camera: the camchain's camera (``"cam1"``); default ``cam0``, or the only camera.
 
     Raises:
         InputError: naming the file, the line and the problem, for a missing file, malformed YAML,
             missing keys, wrong matrix sizes, non-finite numbers, non-positive focal lengths or
-            image size, or a distortion model other than plumb_bob.
+            image size, a distortion model other than plumb_bob / radtan, or an unknown camera.
     """
-    p = Path(path)
+    p = camera_file(path)
+    if camera is None and p != Path(path):
+        camera = Path(path).name.rpartition("#")[2]
     root = read_yaml_node(p, "camera file")
     fields: dict[str, tuple[yaml.Node, yaml.Node]] = {
         k: (kn, vn) for k, kn, vn in mapping_items(root, p, "camera file")
     }
+    cams = [k for k, (_, vn) in fields.items()
+            if _KALIBR_CAM.match(k) and isinstance(vn, yaml.MappingNode)]
+    if cams and not any(k in fields for k in _K_KEYS):
+        return _kalibr_camera(fields, cams, camera, root, p)
+    if camera is not None:
+        raise InputError(f"camera {camera!r} was asked for, but this is not a Kalibr camchain "
+                         "(no cam0, cam1 ... entries)", p, line_of(root))
 
     def pick(*names: str) -> tuple[str, yaml.Node] | None:
         for name in names:
@@ -415,21 +469,31 @@ def load_camera(path: str | Path) -> Camera:
     width, height = _image_size(pick, root, p)
     K = _camera_matrix(pick, root, p)
     dist = _distortion(pick, p)
+    K = _rectified_matrix(pick, K, dist, p)
     return Camera(K=K, dist=dist, width=width, height=height)
 
 
 def _image_size(pick: _Pick, root: yaml.Node, p: Path) -> tuple[int, int]:
     """camera.yaml's image width and height (positive integers)."""
+    res = pick("cameraResolution")
+    if res is not None:  # OpenCV interactive-calibration: [width, height]
+        values = as_float_list(res[1], p, "cameraResolution")
+        if len(values) != 2:
+            raise InputError(f"cameraResolution must be [width, height], got {len(values)} values",
+                             p, line_of(res[1]))
+        _check_size(values, p, res[1], "cameraResolution")
+        return int(values[0]), int(values[1])
     size: list[int] = []
     for names, label in (
-        (("image_width", "width"), "image width"),
-        (("image_height", "height"), "image height"),
+        (("image_width", "width", "image_Width"), "image width"),
+        (("image_height", "height", "image_Height"), "image height"),
     ):
         found = pick(*names)
         if found is None:
             raise InputError(
                 f"missing {label}: expected key {names[0]!r} (or {names[1]!r} of a ROS "
-                "CameraInfo dump)",
+                "CameraInfo dump, 'cameraResolution' of OpenCV's interactive calibration, or "
+                "cam0: {resolution: [w, h], ...} of a Kalibr camchain)",
                 p,
                 line_of(root),
             )
@@ -441,10 +505,17 @@ def _image_size(pick: _Pick, root: yaml.Node, p: Path) -> tuple[int, int]:
     return size[0], size[1]
 
 
+def _check_size(values: list[float], p: Path, node: yaml.Node, what: str) -> None:
+    """``[width, height]``: positive integers."""
+    if not all(v > 0 and v == int(v) for v in values):
+        raise InputError(f"{what} must be two positive integers [width, height], got "
+                         f"{nums(values)}", p, line_of(node))
+
+
 def _camera_matrix(pick: _Pick, root: yaml.Node, p: Path) -> np.ndarray:
     """camera.yaml's (3, 3) camera matrix: positive focal lengths, ``[fx, s, cx, 0, fy, cy, 0, 0,
     1]``."""
-    found = pick("camera_matrix", "K", "k")
+    found = pick(*_K_KEYS)
     if found is None:
         raise InputError(
             "missing camera matrix: expected key 'camera_matrix' (or 'K' of a ROS CameraInfo dump)",
@@ -468,7 +539,7 @@ def _camera_matrix(pick: _Pick, root: yaml.Node, p: Path) -> np.ndarray:
         )
     if K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0 or K[2, 2] != 1:
         raise InputError(
-            f"{k_name} must have the form [fx, 0, cx, 0, fy, cy, 0, 0, 1], got {k_values}",
+            f"{k_name} must have the form [fx, 0, cx, 0, fy, cy, 0, 0, 1], got {nums(k_values)}",
             p,
             line_of(k_node),
         )
@@ -487,7 +558,7 @@ def _distortion(pick: _Pick, p: Path) -> np.ndarray:
                 p,
                 line_of(model_found[1]),
             )
-    d_found = pick("distortion_coefficients", "D", "d")
+    d_found = pick(*_D_KEYS)
     dist = np.zeros(5)
     if d_found is not None:
         d_name, d_node = d_found
@@ -508,6 +579,104 @@ def _distortion(pick: _Pick, p: Path) -> np.ndarray:
             )
         dist[:n] = d_values
     return dist
+
+
+def _rectified_matrix(pick: _Pick, K: np.ndarray, dist: np.ndarray, p: Path) -> np.ndarray:
+    """The camera matrix to use given the projection matrix ``P`` (3 x 4) of a ROS camera_info:
+    P's intrinsics when P differs from K and the distortion is zero (rectified images), else K
+    (with a warning, once per file, when P differs)."""
+    found = pick(*_P_KEYS)
+    if found is None:
+        return K
+    name, node = found
+    values, node = _matrix_values(node, p, name)
+    if len(values) != 12:
+        raise InputError(f"{name} must have 12 numbers (3 x 4, row-major), got {len(values)}",
+                         p, line_of(node))
+    KP = np.array(values, dtype=np.float64).reshape(3, 4)[:, :3]
+    if np.allclose(KP, K, rtol=1e-9, atol=1e-9):
+        return K
+    if np.any(dist != 0.0):
+        key = str(p.absolute())
+        if key not in _WARNED_P:
+            _WARNED_P.add(key)
+            _log.warning(
+                "%s: %s differs from the camera matrix; using the camera matrix and the distortion "
+                "(raw images). For rectified images (image_rect) give zero distortion, then %s's "
+                "intrinsics are used.", p, name, name)
+        return K
+    if not (KP[0, 0] > 0 and KP[1, 1] > 0) or KP[1, 0] != 0 or KP[2, 0] != 0 or KP[2, 1] != 0 \
+            or KP[2, 2] != 1:
+        raise InputError(f"{name} must have the form [fx', 0, cx', Tx, 0, fy', cy', Ty, 0, 0, 1, "
+                         f"0] with positive focal lengths, got {nums(values)}", p, line_of(node))
+    return KP
+
+
+def _kalibr_camera(fields: dict[str, tuple[yaml.Node, yaml.Node]], cams: list[str],
+                   camera: str | None, root: yaml.Node, p: Path) -> Camera:
+    """Camera ``camera`` (default ``cam0``, or the only one) of a Kalibr camchain."""
+    if camera is None:
+        if "cam0" not in cams and len(cams) > 1:
+            raise InputError(f"Kalibr camchain without cam0: name one of {', '.join(cams)} "
+                             "(camera='cam1' or the path camchain.yaml#cam1)", p, line_of(root))
+        camera = "cam0" if "cam0" in cams else cams[0]
+    if camera not in cams:
+        raise InputError(f"Kalibr camchain has no camera {camera!r} (it has {', '.join(cams)})",
+                         p, line_of(root))
+    where = f"{camera}"
+    body = {k: (kn, vn) for k, kn, vn in mapping_items(fields[camera][1], p, where)}
+    cam_line = line_of(fields[camera][0])
+
+    def need(key: str) -> yaml.Node:
+        if key not in body or is_null(body[key][1]):
+            raise InputError(f"{where}: missing {key!r}", p, cam_line)
+        return body[key][1]
+
+    model_node = body.get("camera_model", (None, None))[1]
+    model = "pinhole" if model_node is None else scalar_text(model_node, p, "camera_model").strip()
+    if model.lower() != "pinhole":
+        raise InputError(f"{where}: camera model {model!r} is not supported: only pinhole",
+                         p, line_of(model_node) if model_node is not None else cam_line)
+    intr = as_float_list(need("intrinsics"), p, f"{where}.intrinsics")
+    if len(intr) != 4:
+        raise InputError(f"{where}: intrinsics must be [fu, fv, pu, pv], got {len(intr)} values",
+                         p, line_of(need("intrinsics")))
+    res = as_float_list(need("resolution"), p, f"{where}.resolution")
+    if len(res) != 2:
+        raise InputError(f"{where}: resolution must be [width, height], got {len(res)} values",
+                         p, line_of(need("resolution")))
+    _check_size(res, p, need("resolution"), f"{where}: resolution")
+    dist = _kalibr_distortion(body, p, where, cam_line)
+    fu, fv, pu, pv = intr
+    if not (fu > 0 and fv > 0):
+        raise InputError(f"{where}: focal lengths must be positive, got fu={fu:g}, fv={fv:g}",
+                         p, line_of(need("intrinsics")))
+    return Camera.from_intrinsics(fu, fv, pu, pv, int(res[0]), int(res[1]), dist=dist)
+
+
+def _kalibr_distortion(body: dict[str, tuple[yaml.Node, yaml.Node]], p: Path, where: str,
+                       cam_line: int) -> np.ndarray:
+    """A Kalibr camera's distortion as plumb_bob: radtan ``[k1, k2, r1, r2]`` -> ``[k1, k2, r1,
+    r2, 0]``; ``none`` (or no model) -> zeros; other models refused."""
+    model_node = body.get("distortion_model", (None, None))[1]
+    model = "none" if model_node is None or is_null(model_node) else scalar_text(
+        model_node, p, "distortion_model").strip()
+    if model.lower() == "none":
+        return np.zeros(5)
+    if model.lower() != "radtan":
+        raise InputError(
+            f"{where}: distortion model {model!r} is not supported: only radtan (plumb_bob "
+            "[k1, k2, p1, p2]) or none; recalibrate with radtan, or rectify the images and give "
+            "their intrinsics with zero distortion", p,
+            cam_line if model_node is None else line_of(model_node))
+    d_node = body.get("distortion_coeffs", (None, None))[1]
+    if d_node is None or is_null(d_node):
+        raise InputError(f"{where}: missing 'distortion_coeffs' for radtan", p, cam_line)
+    d = as_float_list(d_node, p, f"{where}.distortion_coeffs")
+    if len(d) != 4:
+        raise InputError(f"{where}: radtan distortion_coeffs must be [k1, k2, r1, r2], got "
+                         f"{len(d)} values", p, line_of(d_node))
+    return np.array([*d, 0.0])
 
 
 def save_camera(camera: Camera, path: str | Path) -> None:

@@ -7,7 +7,10 @@ traceback.
 
 from __future__ import annotations
 
+import numbers
+from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 
 class RaptorError(Exception):
@@ -37,6 +40,22 @@ class InputError(RaptorError):
                 where += f", line {self.line}"
             where += ": "
         return f"{where}{self.problem}"
+
+
+def num(x: Any) -> str:
+    """A number as error messages show it: ``0.1``, ``3``, ``nan`` (never numpy 2's
+    ``np.float64(0.1)``). Floats use the shortest text that reads back to the same value."""
+    if isinstance(x, numbers.Integral):
+        return str(int(x))
+    try:
+        return repr(float(x))
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def nums(values: Iterable[Any]) -> str:
+    """A sequence of numbers as error messages show it: ``[0.1, 0.2, 3]``."""
+    return "[" + ", ".join(num(v) for v in values) + "]"
 
 
 class MissingExtraError(RaptorError, ImportError):

@@ -1,8 +1,16 @@
 """Object classes: geometry (points approximating the volume), symmetry, dynamics and filter noise.
 
-An :class:`ObjectClass` describes a kind of object in its own frame, whose origin is the centre of
-the bounding box of its points. The points are what the measurement model projects: the angled box
-of an object is the minimum-area rectangle around its projected points.
+An :class:`ObjectClass` describes a kind of object in its own frame. The points are what the
+measurement model projects: the angled box of an object is the minimum-area rectangle around its
+projected points.
+
+Object frames: ``vertices`` may be given in any object frame (a CAD model's, origin at a corner):
+the *user frame*, in which init.csv and gt.csv are read and poses.csv, TUM files and bags are
+written. The filter works about the bounding-box centre: :attr:`ObjectClass.points` are centred
+and :attr:`ObjectClass.centre` is the centre ``c`` in the user frame, so that with the object's
+rotation ``R``, ``p_user = p_centre - R c`` and ``p_centre = p_user + R c``
+(:meth:`ObjectClass.to_centre`, :meth:`ObjectClass.from_centre`). Directions (``symmetry``,
+``up``) are the same in both frames. Classes from ``size`` are centred (``c = 0``).
 
 objects.yaml
 ------------
@@ -12,7 +20,7 @@ objects.yaml
       drone:
         base: quadrotor                 # optional: start from a built-in class and override
         size: [0.30, 0.30, 0.10]        # extents along object x, y, z (m); or
-        # vertices: [[x, y, z], ...]    # explicit points (object frame, bounding-box centre at 0)
+        # vertices: [[x, y, z], ...]    # explicit points in the object (user) frame, any origin
         symmetry: z                     # none | x | y | z: continuous rotational symmetry axis
         up: z                           # optional: x | y | z | -x | -y | -z
         dynamics: constant_velocity     # optional: constant_velocity (default) | static | ...
@@ -58,13 +66,15 @@ from raptor._yaml import (
     read_yaml_node,
     scalar_text,
 )
-from raptor.errors import InputError
+from raptor.errors import InputError, nums
+from raptor.geometry import matrix_from_quat
 
 __all__ = [
     "CYLINDER_RING_POINTS",
     "FilterNoise",
     "ObjectClass",
     "builtin_classes",
+    "centred_vertices",
     "load_objects",
     "points_from_size",
     "save_objects",
@@ -93,7 +103,7 @@ _CLASS_KEYS = (
     "mesh",
 )
 
-#: Relative tolerance (of the largest extent) on the bounding-box centre of explicit vertices.
+#: Relative tolerance (of the largest extent) under which explicit vertices count as centred.
 CENTRE_TOLERANCE = 1e-6
 
 
@@ -192,13 +202,27 @@ def points_from_size(size: tuple[float, float, float], symmetry: str | None) -> 
     return np.concatenate([bottom, top], axis=0)
 
 
+def centred_vertices(vertices: np.ndarray) -> tuple[np.ndarray, tuple[float, float, float]]:
+    """Vertices (n, 3) in the user's object frame -> ``(points, centre)``: the points about their
+    bounding-box centre and that centre in the user frame. A centre within
+    :data:`CENTRE_TOLERANCE` (of the largest extent) of the origin counts as the origin: the
+    vertices are kept exactly and the centre is ``(0, 0, 0)``."""
+    v = np.asarray(vertices, dtype=np.float64)
+    ext = v.max(axis=0) - v.min(axis=0)
+    centre = 0.5 * (v.max(axis=0) + v.min(axis=0))
+    if np.max(np.abs(centre)) <= CENTRE_TOLERANCE * max(float(ext.max()), 1e-12):
+        return v, (0.0, 0.0, 0.0)
+    return v - centre, (float(centre[0]), float(centre[1]), float(centre[2]))
+
+
 @dataclass(frozen=True, eq=False)
 class ObjectClass:
     """A kind of object: its points in the object frame, symmetry, dynamics and filter noise.
 
     Attributes:
         name: class name (letters, digits, ``_ . -``), as used in the CSV files.
-        points: points_obj (n, 3), n >= 3, object frame (m), origin at the bounding-box centre.
+        points: points_obj (n, 3), n >= 3 (m), about the bounding-box centre: the frame the filter
+            works in.
         size: extents along object x, y, z (m); for classes given by vertices, the extents of the
             points.
         symmetry: continuous rotational symmetry axis ``"x" | "y" | "z"`` or None.
@@ -207,7 +231,10 @@ class ObjectClass:
         dynamics: name of a dynamics model in the filter's registry.
         noise: the filter's noise parameters for this class.
         aspect_ratio: ``(lo, hi)`` accepted range of w/h of a detection's axis-aligned box, or None.
-        mesh: path of a mesh file for rendering, or None.
+        mesh: path of a mesh file for rendering (user frame), or None.
+        centre: ``c``, the bounding-box centre of the points in the user's object frame (the frame
+            of objects.yaml's vertices and of every pose read or written); ``(0, 0, 0)`` when the
+            two frames coincide. See :meth:`to_centre` / :meth:`from_centre`.
 
     Use :meth:`from_size` / :meth:`from_vertices` to build one. Arrays are read-only; two classes
     are equal when all fields are (points compared exactly).
@@ -222,6 +249,7 @@ class ObjectClass:
     noise: FilterNoise = field(default_factory=FilterNoise)
     aspect_ratio: tuple[float, float] | None = None
     mesh: str | None = None
+    centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         if not _NAME_RE.match(self.name):
@@ -235,8 +263,12 @@ class ObjectClass:
         object.__setattr__(self, "points", pts)
         size = tuple(float(s) for s in self.size)
         if len(size) != 3 or not all(np.isfinite(s) and s > 0 for s in size):
-            raise ValueError(f"size must be 3 positive extents, got {self.size}")
+            raise ValueError(f"size must be 3 positive extents, got {nums(size)}")
         object.__setattr__(self, "size", size)
+        centre = tuple(float(c) + 0.0 for c in self.centre)  # + 0.0: no -0.0
+        if len(centre) != 3 or not all(np.isfinite(c) for c in centre):
+            raise ValueError(f"centre must be 3 finite coordinates, got {nums(centre)}")
+        object.__setattr__(self, "centre", centre)
         if self.symmetry not in (None, "x", "y", "z"):
             raise ValueError(f"symmetry must be None, 'x', 'y' or 'z', got {self.symmetry!r}")
         if self.up is not None and self.up not in _UP_VALUES:
@@ -246,7 +278,8 @@ class ObjectClass:
         if self.aspect_ratio is not None:
             lo, hi = (float(x) for x in self.aspect_ratio)
             if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi):
-                raise ValueError(f"aspect_ratio must be (lo, hi) with 0 < lo <= hi, got {(lo, hi)}")
+                raise ValueError(
+                    f"aspect_ratio must be (lo, hi) with 0 < lo <= hi, got {nums((lo, hi))}")
             object.__setattr__(self, "aspect_ratio", (lo, hi))
 
     # ------------------------------------------------------------------ construction
@@ -262,16 +295,13 @@ class ObjectClass:
 
     @classmethod
     def from_vertices(cls, name: str, vertices: np.ndarray, **kw: Any) -> ObjectClass:
-        """A class with explicit vertices (n, 3); ``size`` is their bounding-box extents.
-
-        Raises ``ValueError`` when the bounding-box centre is not the origin.
-        """
-        v = np.asarray(vertices, dtype=np.float64)
-        ext = v.max(axis=0) - v.min(axis=0)
-        centre = 0.5 * (v.max(axis=0) + v.min(axis=0))
-        if np.max(np.abs(centre)) > CENTRE_TOLERANCE * max(float(ext.max()), 1e-12):
-            raise ValueError(f"the vertices' bounding-box centre is {centre.tolist()}, not 0")
-        return cls(name=name, points=v, size=(float(ext[0]), float(ext[1]), float(ext[2])), **kw)
+        """A class with explicit vertices (n, 3) in the user's object frame (any origin); ``size``
+        is their bounding-box extents, ``centre`` the bounding-box centre (see
+        :func:`centred_vertices`)."""
+        points, centre = centred_vertices(vertices)
+        ext = points.max(axis=0) - points.min(axis=0)
+        return cls(name=name, points=points, size=(float(ext[0]), float(ext[1]), float(ext[2])),
+                   centre=centre, **kw)
 
     # ------------------------------------------------------------------ properties
 
@@ -284,6 +314,39 @@ class ObjectClass:
     def up_axis(self) -> np.ndarray | None:
         """(3,) unit vector (signed) of the up axis in the object frame, or None."""
         return _axis_vector(self.up)
+
+    @property
+    def is_centred(self) -> bool:
+        """True when the user frame is the filter's (``centre == (0, 0, 0)``)."""
+        return self.centre == (0.0, 0.0, 0.0)
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """(n, 3) the points in the user's object frame (``points + centre``)."""
+        if self.is_centred:
+            return self.points
+        out: np.ndarray = self.points + np.asarray(self.centre)
+        return out
+
+    def to_centre(self, position: np.ndarray, quat_xyzw: np.ndarray) -> np.ndarray:
+        """Positions (..., 3) of the user frame's origin -> of the centre: ``p + R c``
+        (``quat_xyzw`` (..., 4) the rotation, the same in both frames). Unchanged (a copy) when
+        :attr:`is_centred`."""
+        p = np.array(position, dtype=np.float64)
+        if self.is_centred:
+            return p
+        out: np.ndarray = p + matrix_from_quat(np.asarray(quat_xyzw, np.float64)) @ np.asarray(
+            self.centre)
+        return out
+
+    def from_centre(self, position: np.ndarray, quat_xyzw: np.ndarray) -> np.ndarray:
+        """Positions (..., 3) of the centre -> of the user frame's origin: ``p - R c``."""
+        p = np.array(position, dtype=np.float64)
+        if self.is_centred:
+            return p
+        out: np.ndarray = p - matrix_from_quat(np.asarray(quat_xyzw, np.float64)) @ np.asarray(
+            self.centre)
+        return out
 
     @property
     def bounding_radius(self) -> float:
@@ -308,6 +371,7 @@ class ObjectClass:
             and self.noise == other.noise
             and self.aspect_ratio == other.aspect_ratio
             and self.mesh == other.mesh
+            and self.centre == other.centre
             and self.points.shape == other.points.shape
             and bool(np.array_equal(self.points, other.points))
         )
@@ -391,15 +455,6 @@ def _parse_vertices(node: yaml.Node, path: Path, where: str) -> np.ndarray:
                 path,
                 line_of(node),
             )
-    centre = 0.5 * (v.max(axis=0) + v.min(axis=0))
-    if np.max(np.abs(centre)) > CENTRE_TOLERANCE * float(ext.max()):
-        raise InputError(
-            f"{where}: the vertices' bounding-box centre is "
-            f"[{centre[0]:.6g}, {centre[1]:.6g}, {centre[2]:.6g}], not the origin; subtract it "
-            "from every vertex (the object frame's origin is the centre of the bounding box)",
-            path,
-            line_of(node),
-        )
     return v
 
 
@@ -424,7 +479,7 @@ def _parse_noise(node: yaml.Node, path: Path, where: str, start: FilterNoise) ->
                 )
             if min(values) <= 0:
                 raise InputError(
-                    f"{where}: noise.meas_std values must be positive, got {values}",
+                    f"{where}: noise.meas_std values must be positive, got {nums(values)}",
                     path,
                     line_of(value_node),
                 )
@@ -445,7 +500,7 @@ def _parse_aspect(node: yaml.Node, path: Path, where: str) -> tuple[float, float
     values = as_float_list(node, path, f"{where}: aspect_ratio")
     if len(values) != 2 or not (0 < values[0] <= values[1]):
         raise InputError(
-            f"{where}: aspect_ratio must be [lo, hi] with 0 < lo <= hi, got {values}",
+            f"{where}: aspect_ratio must be [lo, hi] with 0 < lo <= hi, got {nums(values)}",
             path,
             line_of(node),
         )
@@ -486,7 +541,7 @@ def _parse_class(
     up = base.up if base is not None else None
     if (node := value("up")) is not None:
         up = _parse_up(node, path, where)
-    size, points = _class_points(size_node, vert_node, base, symmetry, path, where)
+    size, points, centre = _class_points(size_node, vert_node, base, symmetry, path, where)
     dynamics = base.dynamics if base is not None else "constant_velocity"
     if (node := value("dynamics")) is not None:
         dynamics = scalar_text(node, path, f"{where}: dynamics").strip()
@@ -514,6 +569,7 @@ def _parse_class(
         noise=noise,
         aspect_ratio=aspect,
         mesh=mesh,
+        centre=centre,
     )
 
 
@@ -570,19 +626,21 @@ def _class_points(
     symmetry: str | None,
     path: Path,
     where: str,
-) -> tuple[tuple[float, float, float], np.ndarray]:
-    """The class's size and points: from ``size`` (points generated for ``symmetry``), from
-    ``vertices`` (size = their extent), or from the base class."""
+) -> tuple[tuple[float, float, float], np.ndarray, tuple[float, float, float]]:
+    """The class's size, (centred) points and centre: from ``size`` (points generated for
+    ``symmetry``, centre 0), from ``vertices`` (size = their extent), or from the base class."""
     if size_node is not None:
         size = _parse_size(size_node, path, where)
-        return size, points_from_size(size, symmetry)
+        return size, points_from_size(size, symmetry), (0.0, 0.0, 0.0)
     if vert_node is not None:
-        points = _parse_vertices(vert_node, path, where)
+        points, centre = centred_vertices(_parse_vertices(vert_node, path, where))
         ext = points.max(axis=0) - points.min(axis=0)
-        return (float(ext[0]), float(ext[1]), float(ext[2])), points
+        return (float(ext[0]), float(ext[1]), float(ext[2])), points, centre
     assert base is not None
     size = base.size
-    return size, points_from_size(size, symmetry) if base.from_size_points else base.points
+    if base.from_size_points:
+        return size, points_from_size(size, symmetry), (0.0, 0.0, 0.0)
+    return size, base.points, base.centre
 
 
 def _parse_mesh(node: yaml.Node, path: Path, where: str) -> str | None:
@@ -646,8 +704,8 @@ def load_objects(path: str | Path) -> dict[str, ObjectClass]:
     Raises:
         InputError: naming the file, the line and the problem: missing file, malformed YAML,
             unknown keys, unknown base class, missing or both of size/vertices, a zero or negative
-            size, bad symmetry/up values, fewer than 3 or non-finite vertices, vertices not centred
-            on their bounding box, bad noise or aspect-ratio values.
+            size, bad symmetry/up values, fewer than 3 or non-finite vertices, bad noise or
+            aspect-ratio values.
     """
     return _parse_objects_file(Path(path), "objects file", builtin_classes())
 
@@ -657,10 +715,10 @@ def load_objects(path: str | Path) -> dict[str, ObjectClass]:
 
 def _class_to_yaml(obj: ObjectClass) -> dict[str, Any]:
     entry: dict[str, Any] = {}
-    if obj.from_size_points:
+    if obj.from_size_points and obj.is_centred:
         entry["size"] = [float(s) for s in obj.size]
     else:
-        entry["vertices"] = [[float(x) for x in row] for row in obj.points]
+        entry["vertices"] = [[float(x) for x in row] for row in obj.vertices]
     entry["symmetry"] = obj.symmetry if obj.symmetry is not None else "none"
     if obj.up is not None:
         entry["up"] = obj.up

@@ -183,8 +183,9 @@ def _start_from_init(sequence: Sequence, init_rows: dict[int, int],
     for oid, i in init_rows.items():
         if oid not in filters and int(sequence.init.frame[i]) <= frame:
             obj = sequence.classes[str(sequence.init.class_name[i])]
-            filters[oid] = EulerUKF(
-                obj, sequence.camera, sequence.init.position[i], sequence.init.quat_xyzw[i],
+            q_init = sequence.init.quat_xyzw[i]
+            filters[oid] = EulerUKF(  # init.csv is in the user frame, the filter about the centre
+                obj, sequence.camera, obj.to_centre(sequence.init.position[i], q_init), q_init,
                 config,
             )
             started.append(oid)
@@ -264,5 +265,6 @@ def track_filterpy(
                 failures += 1
                 filters[oid] = None
                 continue
+            p = kf.obj.from_centre(p, q)  # the output in the class's user frame
             rows.append((int(f), float(t), oid, kf.obj.name, p, q, status))
     return BaselineResult(pose_table(rows), np.array(times), failures)

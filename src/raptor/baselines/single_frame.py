@@ -174,6 +174,6 @@ def track_single_frame(
         frame = int(boxes.frame[i])
         rows.append(
             (frame, float(ts_of.get(frame, boxes.timestamp[i])), int(boxes.object_id[i]),
-             obj.name, est.position, est.quat_xyzw, "tracking")
+             obj.name, obj.from_centre(est.position, est.quat_xyzw), est.quat_xyzw, "tracking")
         )
     return BaselineResult(pose_table(rows), times)

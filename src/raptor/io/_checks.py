@@ -9,6 +9,7 @@ from typing import Any, cast
 
 import numpy as np
 
+from raptor.errors import num
 from raptor.io._csv import CsvFile
 from raptor.io.columns import QUAT_NORM_TOL, QUAT_RENORM_EPS, TIMESTAMP_TOL
 from raptor.io.tables import FrameTable
@@ -45,8 +46,8 @@ def check_timestamps(
     i = first_true(np.abs(timestamp - ref) > TIMESTAMP_TOL)
     if i is not None:
         raise c.fail(
-            f"timestamp {timestamp[i]!r} of frame {frame[i]} does not match frames.csv "
-            f"({ref[i]!r})",
+            f"timestamp {num(timestamp[i])} of frame {num(frame[i])} does not match frames.csv "
+            f"({num(ref[i])})",
             i,
         )
     return cast(np.ndarray, ref)

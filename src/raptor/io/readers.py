@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from raptor.errors import InputError
+from raptor.errors import InputError, num
 from raptor.io._checks import (
     check_class_consistent,
     check_classes,
@@ -56,13 +56,13 @@ def read_frames_with_lines(path: PathLike) -> tuple[FrameTable, np.ndarray]:
     i = first_true(frame != np.arange(c.n))
     if i is not None:
         raise c.fail(
-            f"frame indices must be 0, 1, 2, ... in order: expected {i}, got {frame[i]}", i
+            f"frame indices must be 0, 1, 2, ... in order: expected {i}, got {num(frame[i])}", i
         )
     d = np.diff(ts)
     j = first_true(~(d > 0))
     if j is not None:
         raise c.fail(
-            f"timestamps must strictly increase: {ts[j + 1]!r} after {ts[j]!r} "
+            f"timestamps must strictly increase: {num(ts[j + 1])} after {num(ts[j])} "
             f"(line {c.lines[j]})",
             j + 1,
         )
@@ -93,10 +93,10 @@ def read_boxes(
     for k, name in ((2, "w"), (3, "h")):
         i = first_true(box[:, k] <= 0)
         if i is not None:
-            raise c.fail(f"box {name} must be > 0, got {box[i, k]!r}", i)
+            raise c.fail(f"box {name} must be > 0, got {num(box[i, k])}", i)
     i = first_true((score < 0) | (score > 1))
     if i is not None:
-        raise c.fail(f"score must be in [0, 1], got {score[i]!r}", i)
+        raise c.fail(f"score must be in [0, 1], got {num(score[i])}", i)
     check_classes(c, class_name, class_names(classes))
     check_unique(c, (frame, object_id), "frame, object_id")
     check_class_consistent(c, object_id, class_name)
@@ -227,7 +227,7 @@ def read_gt_boxes(
     check_frames(c, frame, frames)
     i = first_true((visible < 0) | (visible > 1))
     if i is not None:
-        raise c.fail(f"visible must be in [0, 1], got {visible[i]!r}", i)
+        raise c.fail(f"visible must be in [0, 1], got {num(visible[i])}", i)
     i = first_true((aabb[:, 2] < aabb[:, 0]) | (aabb[:, 3] < aabb[:, 1]))
     if i is not None:
         raise c.fail("axis-aligned box needs x0 <= x1 and y0 <= y1", i)
@@ -235,7 +235,7 @@ def read_gt_boxes(
         for k, name in zip((2, 3), cols, strict=True):
             i = first_true(arr[:, k] < 0)
             if i is not None:
-                raise c.fail(f"{name} must be >= 0, got {arr[i, k]!r}", i)
+                raise c.fail(f"{name} must be >= 0, got {num(arr[i, k])}", i)
     check_classes(c, class_name, class_names(classes))
     check_unique(c, (frame, object_id), "frame, object_id")
     check_class_consistent(c, object_id, class_name)

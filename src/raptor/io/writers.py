@@ -77,7 +77,7 @@ def write_poses(path: PathLike, poses: PoseTable, *, kind: PoseKind | None = Non
             raise ValueError("poses.csv needs a status column")
         bad = ~np.isin(poses.status, np.array(POSE_STATUSES))
         if bad.any():
-            raise ValueError(f"unknown status {poses.status[np.flatnonzero(bad)[0]]!r}")
+            raise ValueError(f"unknown status {str(poses.status[np.flatnonzero(bad)[0]])!r}")
         lost = poses.status == "lost"
     valid = None if lost is None else ~lost
     _require_finite("position", poses.position, valid)

@@ -161,6 +161,22 @@ def reported_state(ukf: PoseUKF, mirror: MirrorState | None) -> tuple[np.ndarray
     return x, 0.5 * (mix + mix.T)
 
 
+def user_frame_state(obj: ObjectClass, x: np.ndarray,
+                     P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The state ``x (13,)`` and covariance ``P (12, 12)`` about the centre -> about the origin of
+    the class's user frame: ``p_user = p - R c`` (:meth:`ObjectClass.from_centre`) and, to first
+    order in the rotation error ``q = exp(dtheta) q_x``, ``dp_user = dp + [R c]x dtheta``:
+    ``P_user = J P J^T`` with ``J`` the identity but ``J[0:3, 6:9] = [R c]x``. Velocities stay
+    the centre's."""
+    x = x.copy()
+    rc = matrix_from_quat(x[6:10]) @ np.asarray(obj.centre, dtype=np.float64)
+    x[0:3] = x[0:3] - rc
+    J = np.eye(12)
+    J[0:3, 6:9] = [[0.0, -rc[2], rc[1]], [rc[2], 0.0, -rc[0]], [-rc[1], rc[0], 0.0]]
+    out: np.ndarray = J @ P @ J.T
+    return x, 0.5 * (out + out.T)
+
+
 def log_likelihood(res: GateResult) -> float:
     """Gaussian log-likelihood (up to a constant) of a gated box, with ``d2`` capped at the gate
     threshold (an outlier costs the same to every hypothesis)."""
@@ -265,12 +281,15 @@ class FilterSetup:
 
     def from_init(self, obj: ObjectClass, init: PoseTable, row: int) -> PoseUKF:
         """A filter for ``obj`` started from init.csv's ``row``: its pose, with the uncertainty
-        the row states (:meth:`init_pose_std`) or else the class's."""
+        the row states (:meth:`init_pose_std`) or else the class's. The row's pose is in the
+        class's user frame; the filter's is about the centre (:meth:`ObjectClass.to_centre`)."""
         pos_std, rot_std = self.init_pose_std(init, row)
+        position = np.asarray(init.position[row], dtype=np.float64)
+        quat = np.asarray(init.quat_xyzw[row], dtype=np.float64)
+        if not obj.is_centred:
+            position = obj.to_centre(position, quat)
         return PoseUKF.from_pose(
-            self.filter_class(obj), self.camera,
-            np.asarray(init.position[row], dtype=np.float64),
-            np.asarray(init.quat_xyzw[row], dtype=np.float64), config=self.config.ukf,
+            self.filter_class(obj), self.camera, position, quat, config=self.config.ukf,
             pos_std=pos_std, rot_std=rot_std, dynamics=self._dynamics_model(),
         )
 
@@ -540,12 +559,15 @@ class ObjectTrack:
     def estimate(self, frame: int, t: float, status: Status, outcome: Outcome | None,
                  d2: float = math.nan, *, with_covariance: bool = False) -> ObjectEstimate:
         """This frame's row: the reported state (:func:`reported_state`) and its per-axis
-        standard deviations; status ``lost`` with NaN poses when the object is lost."""
+        standard deviations; status ``lost`` with NaN poses when the object is lost. The pose
+        is in the class's user frame (:func:`user_frame_state`)."""
         if self.ukf is None:
             nan3, nan4 = np.full(3, np.nan), np.full(4, np.nan)
             return ObjectEstimate(frame, t, self.object_id, self.obj.name, Status.LOST, nan3,
                                   nan4, nan3.copy(), nan3.copy(), None, outcome, d2)
         x, P = reported_state(self.ukf, self.mirror)
+        if not self.obj.is_centred:
+            x, P = user_frame_state(self.obj, x, P)
         d = np.sqrt(np.diag(P))
         return ObjectEstimate(
             frame, t, self.object_id, self.obj.name, status, x[0:3].copy(), x[6:10].copy(),

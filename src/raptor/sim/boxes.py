@@ -212,11 +212,16 @@ def _by_frame_then_object(
 
 def ground_truth_table(scenario: Scenario) -> PoseTable:
     """gt.csv content: every object in every frame (in view or not), ``T_cam_obj``, ordered by
-    frame then object id."""
+    frame then object id. The scenario moves the classes' centres; the table is in each class's
+    user frame (:meth:`~raptor.objects.ObjectClass.from_centre`, the identity for centred
+    classes)."""
     m = scenario.n_frames
     rows_p, rows_q, ids, names, frames = [], [], [], [], []
     for i, obj in enumerate(scenario.objects):
         p, q = scenario.poses_cam_obj(i)
+        cls = scenario.classes[obj.class_name]
+        if not cls.is_centred:
+            p = cls.from_centre(p, q)
         rows_p.append(p)
         rows_q.append(q)
         ids.append(np.full(m, obj.object_id, dtype=np.int64))
@@ -241,7 +246,8 @@ def init_table(
 ) -> PoseTable:
     """init.csv content (6-PACK protocol): per object, the ground truth at the first frame where
     it is fully in view, its position perturbed by uniform noise in ``[-noise_m, noise_m]`` per
-    camera axis. An object that is never fully in view gets no row.
+    camera axis. An object that is never fully in view gets no row. Poses in the classes' user
+    frames, as in :func:`ground_truth_table`.
 
     The table states that uncertainty (init.csv's ``std_*`` columns): position std-dev
     ``noise_m / sqrt(3)`` per axis (the uniform distribution's), rotation 0 (exact).
@@ -264,7 +270,8 @@ def init_table(
         frames.append(f)
         ids.append(obj.object_id)
         names.append(obj.class_name)
-        pos.append(p[f] + offset)
+        cls = scenario.classes[obj.class_name]
+        pos.append(p[f] + offset if cls.is_centred else cls.from_centre(p[f] + offset, q[f]))
         quat.append(q[f])
     frame = np.asarray(frames, dtype=np.int64)
     return PoseTable(

@@ -366,8 +366,12 @@ def class_mesh(cls: Any, seed: int = 0, base_dir: str | Path | None = None) -> C
     up_obj = _axis_vector(getattr(cls, "up", None), default_up)
     rng = np.random.default_rng(seed)
     mesh_path = getattr(cls, "mesh", None)
-    if mesh_path:
-        return load_mesh_file(mesh_path, up_obj, base_dir)
+    if mesh_path:  # the file is in the class's user frame; the scenes move its centre
+        mesh = load_mesh_file(mesh_path, up_obj, base_dir)
+        centre = np.asarray(getattr(cls, "centre", (0.0, 0.0, 0.0)), dtype=float)
+        if np.any(centre != 0.0):
+            mesh = ColoredMesh(mesh.vertices_obj - centre, mesh.faces, mesh.colors)
+        return mesh
     parts = _BUILDERS.get(cls.name, lambda: _hull_parts(points))()
     vertices = []
     faces = []

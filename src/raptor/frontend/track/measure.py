@@ -64,8 +64,8 @@ class MeasureResult:
 def initial_box_from_pose(camera: Camera, cls: ObjectClass, p_cam_obj: np.ndarray,
                           q_cam_obj: np.ndarray) -> np.ndarray:
     """Measurement model: min-area box ``(5,)`` of the class points projected from pose
-    ``p_cam_obj (3,)``, ``q_cam_obj (4,)`` xyzw."""
-    uv = camera.project(transform_points(p_cam_obj, q_cam_obj, cls.points))
+    ``p_cam_obj (3,)``, ``q_cam_obj (4,)`` xyzw (the class's user frame: its ``vertices``)."""
+    uv = camera.project(transform_points(p_cam_obj, q_cam_obj, cls.vertices))
     if not np.all(np.isfinite(uv)):
         raise InputError(f"the initial pose of a {cls.name} puts points behind the camera")
     return min_area_rect(uv)
