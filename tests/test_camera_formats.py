@@ -186,3 +186,17 @@ def test_camera_error_numbers_are_plain(tmp_path: Path) -> None:
     with pytest.raises(InputError) as e:
         load_camera(_write(tmp_path, text))
     assert "0.1" in str(e.value) and "np.float64" not in str(e.value)
+
+
+def test_a_folder_source_takes_a_camchain_camera_by_name(tmp_path: Path) -> None:
+    import cv2
+
+    from raptor.pipeline.sources import FolderSource
+
+    p = _write(tmp_path, CAMCHAIN, "camchain.yaml")
+    images = tmp_path / "images"
+    images.mkdir()
+    cv2.imwrite(str(images / "0000.png"), np.zeros((480, 752, 3), np.uint8))
+    src = FolderSource(images, f"{p}#cam1", fps=10.0)
+    assert src.camera == load_camera(p, camera="cam1")
+    assert src.camera != load_camera(p)

@@ -384,7 +384,7 @@ class ImageLoop:
             self._init_done.add(oid)
             obj = self.classes.get(str(init.class_name[i]))
             if obj is None:
-                raise InputError(f"init.csv names unknown class {init.class_name[i]!r}")
+                raise InputError(f"init.csv names unknown class {str(init.class_name[i])!r}")
             tr = ObjectTrack.from_init(oid, obj, self.setup, init, i, work.t, self._cam_now)
             assert tr.ukf is not None
             tracker = self._make_tracker()

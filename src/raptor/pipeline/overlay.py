@@ -107,6 +107,10 @@ class OverlayItem:
     ) -> OverlayItem:
         """An item for an object of class ``obj`` (its name and size; its points when
         ``with_points``); other fields from ``kw``."""
+        p, q = kw.get("p_cam_obj"), kw.get("q_cam_obj")
+        if p is not None and q is not None and not obj.is_centred:
+            # the pose is the user frame's; the size box and the points are about the centre
+            kw = {**kw, "p_cam_obj": obj.to_centre(np.asarray(p), np.asarray(q))}
         return cls(
             class_name=obj.name,
             object_id=object_id,

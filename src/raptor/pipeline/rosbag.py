@@ -30,7 +30,7 @@ from typing import Any, Literal, cast
 import cv2
 import numpy as np
 
-from raptor.camera import Camera, load_camera
+from raptor.camera import Camera, camera_file, load_camera
 from raptor.errors import InputError, require
 from raptor.io import PoseTable
 from raptor.pipeline.frames import (
@@ -320,7 +320,7 @@ class BagSource(SourceBase):
                 origin: str | Path
                 if camera_info_topic is None and camera_yaml is not None:
                     origin = Path(camera_yaml)
-                    if not origin.is_file():
+                    if not camera_file(origin).is_file():
                         raise InputError("camera file not found", origin)
                     camera = load_camera(origin)
                 else:

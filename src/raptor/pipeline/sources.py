@@ -38,7 +38,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from raptor.camera import Camera, load_camera
+from raptor.camera import Camera, camera_file, load_camera
 from raptor.errors import InputError
 from raptor.io import Sequence, load_sequence, read_frames
 from raptor.pipeline.frames import (
@@ -191,7 +191,7 @@ class FolderSource(SourceBase):
         if not d.is_dir():
             raise InputError("image folder not found" if not d.exists() else "not a folder", d)
         cam_path = Path(camera_yaml) if camera_yaml is not None else _find_camera_yaml(d)
-        if not cam_path.is_file():
+        if not camera_file(cam_path).is_file():
             raise InputError("camera file not found", cam_path)
         camera = load_camera(cam_path)
         super().__init__(camera, cam_path, f"image folder {d}")
@@ -243,7 +243,7 @@ def _load_camera_file(camera_yaml: str | Path | None, what: str) -> tuple[Camera
     if camera_yaml is None:
         raise InputError(f"{what} needs a camera calibration: give camera.yaml (--camera FILE)")
     p = Path(camera_yaml)
-    if not p.is_file():
+    if not camera_file(p).is_file():
         raise InputError("camera file not found", p)
     return load_camera(p), p
 
