@@ -72,8 +72,9 @@ def main() -> None:
             makers.append((f"sequence ({ext[1:]})", lambda r=root: SequenceSource(r)))
         write_video(d / "v.mkv", images, FPS)
         makers.append(("video FFV1 .mkv", lambda: VideoSource(d / "v.mkv", cam_yaml)))
-        write_video(d / "v.mp4", images, FPS, lossless=False)
-        makers.append(("video mp4v .mp4", lambda: VideoSource(d / "v.mp4", cam_yaml)))
+        mp4 = write_video(d / "v.mp4", images, FPS, lossless=False)  # H.264 (avc1) with PyAV
+        makers.append((f"video {'H.264' if mp4 == 'avc1' else mp4} .mp4",
+                       lambda: VideoSource(d / "v.mp4", cam_yaml)))
         write_image_bag(d / "raw.bag", frames, CAMERA)
         makers.append(("ROS 1 bag, Image bgr8", lambda: BagSource(d / "raw.bag")))
         write_image_bag(d / "png.bag", frames, CAMERA, compressed=True)
@@ -99,7 +100,8 @@ def main() -> None:
         with OverlayVideoWriter(d / "overlay.mp4", FPS, (W, H)) as w:
             for img in drawn:
                 w.write(img)
-        rows.append(("OverlayVideoWriter.write (mp4v)", time.perf_counter() - t0, len(images)))
+        rows.append((f"OverlayVideoWriter.write ({w.codec})", time.perf_counter() - t0,
+                     len(images)))
 
     print(f"Frame sources and overlay, {W}x{H}, {args.frames} frames\n")
     print("| stage | frames | ms/frame | frames/s |")

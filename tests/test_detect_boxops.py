@@ -11,6 +11,7 @@ from raptor.frontend.detect.boxops import (
     box_iou,
     cxcywh_to_xyxy,
     edges_to_inclusive,
+    fast_nms,
     inclusive_to_edges,
     letterbox,
     nms,
@@ -159,3 +160,67 @@ def test_batched_nms_keeps_overlapping_boxes_of_other_classes() -> None:
     assert batched_nms(boxes, scores, classes, 0.5).tolist() == [0, 1, 3]
     assert nms(boxes, scores, 0.5).tolist() == [0, 3]
     assert batched_nms(np.zeros((0, 4)), np.zeros(0), np.zeros(0), 0.5).shape == (0,)
+
+
+def _random_detections(rng: np.random.Generator, n: int, quant: float | None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Random boxes, float32 scores and 4 classes; ``quant`` rounds coordinates to a grid and
+    scores to 0.05 steps (exact score ties, repeated boxes and IoUs exactly at a threshold)."""
+    xy = rng.uniform(0, 400, (n, 2))
+    wh = rng.uniform(4, 120, (n, 2))
+    boxes = np.concatenate([xy, xy + wh], axis=1)
+    scores = rng.uniform(0.01, 1.0, n).astype(np.float32).astype(np.float64)
+    if quant is not None:
+        boxes = np.round(boxes / quant) * quant
+        scores = np.maximum(np.round(scores * 20) / 20, 0.05)
+    if n > 4:  # duplicated boxes with equal scores
+        boxes[-2:] = boxes[:2]
+        scores[-2:] = scores[:2]
+    return boxes, scores, rng.integers(0, 4, n)
+
+
+@pytest.mark.parametrize("quant", [None, 1.0, 0.5])
+def test_fast_nms_equals_the_numpy_reference(quant: float | None) -> None:
+    """cv2.dnn NMS (what the detector runs) keeps exactly the reference's indices, in the same
+    order: score ties (lower index first), class-aware, thresholds hit exactly."""
+    rng = np.random.default_rng(7)
+    for trial in range(150):
+        n = int(rng.integers(1, 250))
+        boxes, scores, classes = _random_detections(rng, n, quant)
+        for thr in (0.3, 0.45, 0.5, 0.7):
+            want = nms(boxes, scores, thr)
+            got = fast_nms(boxes, scores, thr)
+            assert got.dtype == np.int64 and got.tolist() == want.tolist(), (trial, thr)
+            want_b = batched_nms(boxes, scores, classes, thr)
+            got_b = fast_nms(boxes, scores, thr, classes)
+            assert got_b.tolist() == want_b.tolist(), (trial, thr)
+
+
+def test_fast_nms_threshold_is_inclusive_and_ties_keep_the_lower_index() -> None:
+    # IoU exactly 0.5 (inter 2, union 4) and exactly 0.45 (9 / 20): kept, as iou <= threshold
+    half = np.array([[0, 0, 4, 1], [0, 0, 2, 1]], float)
+    p45 = np.array([[0, 0, 20, 1], [0, 0, 9, 1]], float)
+    for boxes, thr in ((half, 0.5), (p45, 0.45)):
+        s = np.array([0.9, 0.8])
+        assert fast_nms(boxes, s, thr).tolist() == nms(boxes, s, thr).tolist() == [0, 1]
+        below = np.nextafter(thr, 0.0)
+        assert fast_nms(boxes, s, below).tolist() == nms(boxes, s, below).tolist() == [0]
+    same = np.array([[0, 0, 10, 10]] * 3 + [[50, 50, 60, 60]], float)
+    s = np.array([0.5, 0.7, 0.7, 0.7])
+    assert fast_nms(same, s, 0.5).tolist() == nms(same, s, 0.5).tolist() == [1, 3]
+
+
+def test_fast_nms_falls_back_where_opencv_differs() -> None:
+    # two empty boxes far apart: cv2 counts them as overlapping fully; the reference keeps both
+    empty = np.array([[0, 0, 0, 0], [50, 50, 50, 50], [5, 5, 9, 9]], float)
+    s = np.array([0.9, 0.8, 0.7])
+    assert fast_nms(empty, s, 0.5).tolist() == nms(empty, s, 0.5).tolist() == [0, 1, 2]
+    # a zero score (cv2 drops scores <= its score threshold, which must be >= 0)
+    boxes = np.array([[0, 0, 10, 10], [20, 20, 30, 30]], float)
+    z = np.array([0.5, 0.0])
+    assert fast_nms(boxes, z, 0.5).tolist() == [0, 1]
+    # scores float32 cannot tell apart: sorted as float64 like the reference
+    close = np.array([0.5, 0.5 + 1e-12])
+    assert fast_nms(boxes, close, 0.5).tolist() == nms(boxes, close, 0.5).tolist() == [1, 0]
+    assert fast_nms(np.zeros((0, 4)), np.zeros(0), 0.5).shape == (0,)
+    assert fast_nms(np.zeros((0, 4)), np.zeros(0), 0.5, np.zeros(0)).shape == (0,)

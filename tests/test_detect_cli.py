@@ -67,6 +67,9 @@ def test_detect_sequence_and_video_overlay(tmp_path: Path, model: Path, tiny_seq
     frames = read_detections_csv(out)
     assert [f.frame for f in frames] == [0, 1, 2, 3]
     assert video.is_file() and video.stat().st_size > 0
+    av = pytest.importorskip("av")
+    with av.open(str(video)) as c:  # H.264, which browsers play (not mp4v's MPEG-4 Part 2)
+        assert c.streams.video[0].codec_context.name == "h264"
     cap = cv2.VideoCapture(str(video))
     n = 0
     while cap.read()[0]:

@@ -400,6 +400,7 @@ def test_cli_mode_choice_and_outputs(drone_seq: Path, tmp_path: Path,
     for name in ("poses.csv", "boxes.csv", "metrics.json", "tum/0.txt"):
         assert (out / name).is_file(), name
     assert any(p.suffix in (".mp4", ".avi") for p in tmp_path.iterdir())
+    assert f"wrote the overlay video {tmp_path / 'o.mp4'} (H.264, libx264)" in text
     # boxes.csv present -> back-end on boxes, unless --front-end images
     (drone_seq / "boxes.csv").write_text(
         "frame,timestamp,object_id,class,cx,cy,w,h,angle,score\n")

@@ -19,7 +19,9 @@ from raptor.pipeline.overlay import (
     OverlayStyle,
     OverlayVideoWriter,
     bbox_corners,
+    draw_label,
     draw_overlay,
+    label_text,
     projected_position_cov,
     show,
 )
@@ -177,6 +179,87 @@ def test_overlay_video_writer_produces_a_readable_file(tmp_path) -> None:  # typ
     (tmp_path / "blocker").write_text("")
     with pytest.raises(InputError, match="cannot"):
         OverlayVideoWriter(tmp_path / "blocker" / "x.mp4", 15.0, (W, H))
+
+
+def _probe(path: object) -> tuple[str, str, int, int, int]:
+    """(codec, pixel format, width, height, decoded frames) of a video, read with PyAV."""
+    av = pytest.importorskip("av")
+    with av.open(str(path)) as c:
+        s = c.streams.video[0]
+        n = sum(1 for _ in c.decode(video=0))
+        return s.codec_context.name, s.codec_context.pix_fmt, s.width, s.height, n
+
+
+def test_overlay_mp4_is_h264_and_complete_when_interrupted(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from raptor.pipeline.video import h264_encoder
+
+    assert h264_encoder() == "libx264"  # PyAV's wheel bundles libx264
+    path = tmp_path / "overlay.mp4"
+    with pytest.raises(KeyboardInterrupt):
+        with OverlayVideoWriter(path, 30.0, (W, H)) as w:
+            for i in range(40):
+                w.write(np.full((H, W, 3), 5 * i, np.uint8))
+                if i == 24:
+                    raise KeyboardInterrupt  # close() still flushes the encoder
+    assert w.codec == "H.264, libx264" and w.fourcc == "avc1" and w.path == path
+    # every frame written is in the file (PyAV's container.close() alone would drop the
+    # frames the encoder still buffers)
+    assert _probe(path) == ("h264", "yuv420p", W, H, 25)
+    # odd sizes are padded to even (yuv420p), all frames there
+    odd = tmp_path / "odd.mp4"
+    with OverlayVideoWriter(odd, 15.0, (W - 1, H - 1)) as w:
+        for _ in range(3):
+            w.write(np.zeros((H - 1, W - 1, 3), np.uint8))
+    assert _probe(odd) == ("h264", "yuv420p", W, H, 3)
+
+
+def test_video_falls_back_to_opencv_and_says_so(tmp_path, monkeypatch, caplog) -> None:  # type: ignore[no-untyped-def]
+    import raptor.pipeline.video as video_mod
+
+    monkeypatch.setattr(video_mod, "h264_encoder", lambda: None)
+    with OverlayVideoWriter(tmp_path / "o.mp4", 15.0, (W, H)) as w:
+        w.write(np.zeros((H, W, 3), np.uint8))
+    assert w.codec == "MPEG-4 Part 2, OpenCV mp4v" and "no H.264 encoder" in caplog.text
+    assert _probe(w.path)[0] == "mpeg4"
+
+
+def test_label_text_reads_with_spaces() -> None:
+    item = OverlayItem("quadrotor", 0, P, Q, size=SIZE, score=0.97, box_source="tracker")
+    assert label_text(item) == "#0 quadrotor tracking 0.97 [tracker]"
+    assert label_text(OverlayItem("mug", 3, status="lost")) == "#3 mug lost"
+
+
+def test_label_text_sits_inside_its_background() -> None:
+    """The text is drawn once, at one origin, on a darkened box: its pixels and the box's span
+    the same columns (an outline drawn thicker than the text drifts right along the line)."""
+    grey = np.full((H, W, 3), 200, np.uint8)
+    color = (0, 255, 0)
+    text = "#0 quadrotor tracking 0.97 [tracker]"
+    out = grey.copy()
+    x0, y0, x1, y1 = draw_label(out, text, (10, 60), color, PLAIN)
+    (tw, _), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, PLAIN.font_scale, 1)
+    changed = np.any(out != grey, axis=-1)
+    ys, xs = np.nonzero(changed)
+    assert (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1) == (x0, y0, x1, y1)
+    green = np.all(out == color, axis=-1)
+    gy, gx = np.nonzero(green)
+    assert gx.min() >= x0 and gx.max() < x1 and gy.min() >= y0 and gy.max() < y1
+    assert x1 - x0 <= tw + 8 and tw - 30 <= gx.max() - gx.min() <= tw
+    # on the drawn overlay: all of the label's text lies on its shaded box, which is as wide
+    # as the text plus the padding
+    item = OverlayItem("quadrotor", 0, P, Q, size=SIZE, score=0.97, box_source="tracker")
+    img = draw_overlay(grey, CAM, [item], style=PLAIN)
+    shade = np.all(img == 60, axis=-1)  # 200 darkened to 30 %
+    sy, sx = np.nonzero(shade)
+    assert sx.size and sx.max() - sx.min() + 1 <= tw + 6
+    text_px = np.all(img == PLAIN.color("tracking"), axis=-1)
+    text_px[:, :] &= (np.arange(H)[:, None] >= sy.min()) & (np.arange(H)[:, None] <= sy.max())
+    _, tx = np.nonzero(text_px)
+    assert tx.size > 100 and tx.min() >= sx.min() and tx.max() <= sx.max()
+    # pinned inside the image at the right edge
+    edge = grey.copy()
+    x0, _, x1, _ = draw_label(edge, text, (W - 5, 60), color, PLAIN)
+    assert x1 <= W and x0 >= 0 and np.all(edge == color, axis=-1)[:, : W].any()
 
 
 def test_show_in_headless_environment(monkeypatch: pytest.MonkeyPatch) -> None:

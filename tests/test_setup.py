@@ -102,7 +102,8 @@ def test_lock_check_fails_when_pyproject_gains_a_dependency(tmp_path: Path) -> N
     pyproject = project / "pyproject.toml"
     text = pyproject.read_text()
     assert '"numpy>=1.26",' in text
-    pyproject.write_text(text.replace('"numpy>=1.26",', '"numpy>=1.26",\n    "tqdm>=4",', 1))
+    # a package uv.lock does not hold (tqdm was the example until it became a dependency)
+    pyproject.write_text(text.replace('"numpy>=1.26",', '"numpy>=1.26",\n    "colorama>=0.4",', 1))
     run = _lock_check(project)
     assert run.returncode == 1
     assert "does not match pyproject.toml" in run.stderr

@@ -5,7 +5,8 @@ Each subcommand lives in its own module in this package and exposes::
     NAME, HELP, DESCRIPTION: str          # the subcommand's name, one-line help, description
     def add_arguments(parser: argparse.ArgumentParser) -> None
     def run(args: argparse.Namespace) -> int
-        # converts args to typed config, calls the library, prints
+        # converts args to typed config, calls the library, prints; progress bars only when
+        # not args.quiet (raptor -q / --quiet, before or after COMMAND)
 
 The CLI never passes the namespace into the library. :class:`raptor.errors.RaptorError` raised by
 the library is printed as ``raptor: error: <message>`` with exit code 2, without a traceback.
@@ -33,6 +34,10 @@ SUBCOMMANDS: tuple[str, ...] = (
 )
 
 
+QUIET_HELP = ("no progress bars (they are drawn only when stderr is a terminal, with the "
+              "rate and the time left)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="raptor",
@@ -40,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"raptor {__version__}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    parser.add_argument("-q", "--quiet", action="store_true", help=QUIET_HELP)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
         try:
@@ -51,6 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
         sub = subparsers.add_parser(module.NAME, help=module.HELP,
                                     description=module.DESCRIPTION)
         module.add_arguments(sub)
+        # also after the subcommand; SUPPRESS keeps a `raptor -q CMD` from being reset
+        sub.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                         help=QUIET_HELP)
         sub.set_defaults(run=module.run)
     return parser
 

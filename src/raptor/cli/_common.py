@@ -1,9 +1,8 @@
-"""Small helpers shared by the subcommand modules (printing tables, progress)."""
+"""Small helpers shared by the subcommand modules (progress bars, ``KEY=VALUE`` options)."""
 
 from __future__ import annotations
 
 import sys
-import time
 from collections.abc import Iterable, Iterator
 from typing import TypeVar
 
@@ -11,30 +10,38 @@ T = TypeVar("T")
 
 
 def progress(
-    items: Iterable[T], total: int | None, label: str, min_total: int = 200
+    items: Iterable[T], total: int | None, label: str, min_total: int = 200, *,
+    enabled: bool = True, unit: str = "frame",
 ) -> Iterator[T]:
-    """Yield ``items`` while drawing a one-line progress bar on stderr when the run is long.
+    """Yield ``items`` while a tqdm progress bar (count, rate, elapsed and ETA) on stderr
+    follows them.
 
-    The bar is drawn only when ``total >= min_total`` and stderr is a terminal or CI log.
+    The bar is drawn only when ``enabled`` (``raptor -q`` turns it off), ``total`` is known
+    and ``>= min_total`` (short runs stay quiet) and stderr is a terminal: a redirected log
+    or a pipe gets nothing (no carriage-return updates in files).
     """
-    show = total is not None and total >= min_total
-    start = time.perf_counter()
-    last = 0.0
-    for i, item in enumerate(items):
-        yield item
-        if show and total:
-            now = time.perf_counter()
-            if now - last > 0.2 or i + 1 == total:
-                last = now
-                frac = (i + 1) / total
-                rate = (i + 1) / max(now - start, 1e-9)
-                bar = "#" * int(30 * frac)
-                print(
-                    f"\r{label} [{bar:<30}] {i + 1}/{total} {rate:6.0f}/s",
-                    end="" if i + 1 < total else "\n",
-                    file=sys.stderr,
-                    flush=True,
-                )
+    show = (enabled and total is not None and total >= min_total
+            and isatty(sys.stderr))
+    if not show:
+        yield from items
+        return
+    from tqdm import tqdm
+
+    yield from tqdm(items, total=total, desc=label, file=sys.stderr, unit=unit,
+                    dynamic_ncols=True, leave=True)
+
+
+def isatty(stream: object) -> bool:
+    method = getattr(stream, "isatty", None)
+    try:
+        return bool(method()) if callable(method) else False
+    except (OSError, ValueError):  # a closed stream
+        return False
+
+
+def quiet(args: object) -> bool:
+    """Whether the command line asked for no progress bars (``raptor -q`` / ``--quiet``)."""
+    return bool(getattr(args, "quiet", False))
 
 
 def parse_key_values(

@@ -60,7 +60,7 @@ def _parse_map(items: list[str]) -> dict[str, str]:
 def run(args: argparse.Namespace) -> int:
     import cv2
 
-    from raptor.cli._common import progress
+    from raptor.cli._common import progress, quiet
     from raptor.frontend.detect import DetectorConfig, default_class_map, make_detector
     from raptor.frontend.detect.checks import DetectionCheckConfig, check_detections
     from raptor.frontend.detect.runner import (
@@ -70,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
         write_detections_csv,
     )
     from raptor.objects import builtin_classes
+    from raptor.pipeline.video import VideoWriter
 
     source = open_source(args.source)
     seq_names = tuple(source.classes) if source.classes else ()
@@ -88,12 +89,13 @@ def run(args: argparse.Namespace) -> int:
     check_cfg = DetectionCheckConfig(min_score=args.min_score, min_edge_px=args.min_edge)
     classes = source.classes if source.classes is not None else builtin_classes()
 
-    writer = None
+    writer: VideoWriter | None = None
     show = args.show
     results: list[FrameDetections] = []
     n_det = n_rej = 0
     try:
-        for frame, image in progress(source.frames(), source.n_frames, "detect", min_total=20):
+        for frame, image in progress(source.frames(), source.n_frames, "detect", min_total=20,
+                                     enabled=not quiet(args)):
             dets = detector.detect(image)
             rejected = []
             if args.checked or args.video or show:
@@ -113,11 +115,7 @@ def run(args: argparse.Namespace) -> int:
                 overlay = draw_detections(image, dets, rejected)
                 if args.video is not None:
                     if writer is None:
-                        args.video.parent.mkdir(parents=True, exist_ok=True)
-                        writer = cv2.VideoWriter(
-                            str(args.video), cv2.VideoWriter.fourcc(*"mp4v"), 15.0,
-                            (image.shape[1], image.shape[0]),
-                        )
+                        writer = VideoWriter(args.video, 15.0, (image.shape[1], image.shape[0]))
                     writer.write(overlay)
                 if show:
                     try:
@@ -130,9 +128,11 @@ def run(args: argparse.Namespace) -> int:
                         show = False
     finally:
         if writer is not None:
-            writer.release()
+            writer.close()
     write_detections_csv(args.out, results)
     what = "checked detections" if args.checked else "detections"
     extra = f" ({n_rej} rejected by the checks)" if args.checked else ""
     print(f"{n_det} {what} in {len(results)} frames{extra} -> {args.out}")
+    if writer is not None:
+        print(f"wrote the overlay video {writer.path} ({writer.codec})")
     return 0

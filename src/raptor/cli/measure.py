@@ -61,7 +61,7 @@ def parse_models(items: list[str]) -> dict[str, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from raptor.cli._common import progress
+    from raptor.cli._common import progress, quiet
     from raptor.frontend.track.measure import MeasureConfig, measure_sequence
     from raptor.io import load_sequence, write_boxes
 
@@ -78,7 +78,8 @@ def run(args: argparse.Namespace) -> int:
     )
     sequence = load_sequence(args.sequence, require_images=True)
     result = measure_sequence(
-        sequence, config, progress=lambda it, n: progress(it, n, "measure", min_total=50))
+        sequence, config,
+        progress=lambda it, n: progress(it, n, "measure", min_total=50, enabled=not quiet(args)))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_boxes(args.out, result.boxes)
     n_all = len(result.all_boxes)

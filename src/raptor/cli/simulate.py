@@ -119,15 +119,18 @@ def add_render_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_render(args: argparse.Namespace) -> int:
     """``--render``: a rendered sequence, or with ``--dataset yolo`` a detector dataset."""
-    from raptor.cli._common import progress
+    from raptor.cli._common import progress, quiet
     from raptor.sim.render import RenderConfig
+
+    shown = not quiet(args)
 
     if args.dataset == "yolo":
         from raptor.sim.dataset import write_yolo_dataset
 
         ds = write_yolo_dataset(
             args.out, args.count, seed=args.seed, width=args.width, height=args.height,
-            progress=lambda items, n: progress(items, n, "rendering", min_total=20),
+            progress=lambda items, n: progress(items, n, "rendering", min_total=20,
+                                               enabled=shown, unit="image"),
         )
         print(f"YOLO dataset: {ds.train_images} train / {ds.val_images} val images; labels: "
               + ", ".join(f"{k} {v}" for k, v in ds.labels.items()))
@@ -142,7 +145,7 @@ def run_render(args: argparse.Namespace) -> int:
         raise InputError(str(exc)) from exc
     summary = write_rendered_sequence(
         sim_config_from_args(args), args.out, config, boxes=args.boxes,
-        progress=lambda items, n: progress(items, n, "rendering", min_total=20),
+        progress=lambda items, n: progress(items, n, "rendering", min_total=20, enabled=shown),
     )
     occ = sum(summary.occluded_frames.values())
     print(f"rendered {summary.frames} frames, {summary.gt_rows} ground-truth boxes, "

@@ -164,6 +164,7 @@ def given_flags(args: argparse.Namespace, flags: tuple[tuple[str, str], ...]) ->
 def run(args: argparse.Namespace) -> int:
     import signal
 
+    from raptor.cli._common import quiet
     from raptor.cli.track_images import image_job, run_images
 
     mode, why = choose_mode(args.sequence, args.front_end, args.boxes)
@@ -171,8 +172,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"raptor track: mode {mode} ({why})", flush=True)
     signal.signal(signal.SIGTERM, _terminate)  # finish the outputs as on Ctrl-C
     if mode == "boxes":
-        return run_backend(boxes_job(args))
-    return run_images(image_job(args))
+        return run_backend(boxes_job(args), show_progress=not quiet(args))
+    return run_images(image_job(args), show_progress=not quiet(args))
 
 
 def _terminate(signum: int, frame: object) -> None:
@@ -368,6 +369,8 @@ class _BoxOverlay:
     def close(self) -> None:
         self.sink.close()
         commit_staged(self._video, self._target)
+        if self.sink.writer is not None:
+            print(f"wrote the overlay video {self._video} ({self.sink.writer.codec})")
 
 
 def staged_path(path: Path) -> Path:

@@ -230,7 +230,8 @@ def _report(result: LoopResult, loop: ImageLoop, overlay: OverlaySink | None,
     print(f"wrote {out / 'poses.csv'}, {out / 'boxes.csv'} and the TUM file(s) in "
           f"{out / 'tum'}")
     if overlay is not None and outputs.video is not None:
-        print(f"wrote the overlay video {outputs.video}")
+        codec = "" if overlay.writer is None else f" ({overlay.writer.codec})"
+        print(f"wrote the overlay video {outputs.video}{codec}")
     print()
     print("time per stage:")
     print(loop.timer.format_breakdown(result.summary.frames, result.wall_s))

@@ -9,6 +9,9 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
+
+from raptor.cli._common import isatty, quiet
 
 #: The subcommand: its name, one-line help and description.
 NAME = "train-detector"
@@ -41,6 +44,35 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="longer box side (input px) under which a box counts as small")
 
 
+class BatchBars:
+    """Batch progress of an epoch: a tqdm bar (loss, rate, ETA) when stderr is a terminal,
+    else a few plain lines per epoch for logs; nothing when not ``enabled`` (``raptor -q``)."""
+
+    def __init__(self, enabled: bool = True) -> None:
+        self.enabled = enabled
+        self.tty = isatty(sys.stderr)
+        self._bar: Any = None
+
+    def on_batch(self, i: int, n: int, loss: float) -> None:
+        if not self.enabled:
+            return
+        if self.tty:
+            if self._bar is None:
+                from tqdm import tqdm
+
+                self._bar = tqdm(total=n, desc="  batches", unit="batch", file=sys.stderr,
+                                 leave=False, dynamic_ncols=True)
+            self._bar.set_postfix(loss=f"{loss:.3f}", refresh=False)
+            self._bar.update(1)
+        elif i % max(1, n // 4) == 0 and i < n:  # logs: a few lines per epoch
+            print(f"  batch {i}/{n} loss {loss:.3f}", file=sys.stderr, flush=True)
+
+    def end_epoch(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
 def run(args: argparse.Namespace) -> int:
     from raptor.frontend.detect.train import EpochStats, TrainConfig, train_detector
 
@@ -60,17 +92,10 @@ def run(args: argparse.Namespace) -> int:
         small_weight=args.small_weight,
         small_box_px=args.small_px,
     )
-    tty = sys.stderr.isatty()
-
-    def on_batch(i: int, n: int, loss: float) -> None:
-        if tty:
-            print(f"\r  batch {i}/{n} loss {loss:.3f}", end="", file=sys.stderr, flush=True)
-        elif i % max(1, n // 4) == 0 and i < n:  # logs: a few lines per epoch
-            print(f"  batch {i}/{n} loss {loss:.3f}", file=sys.stderr, flush=True)
+    bars = BatchBars(enabled=not quiet(args))
 
     def on_epoch(s: EpochStats) -> None:
-        if tty:
-            print("\r" + " " * 40 + "\r", end="", file=sys.stderr)
+        bars.end_epoch()
         per_class = " ".join(f"{k}={v:.3f}" for k, v in s.val_ap50.items())
         print(
             f"epoch {s.epoch}/{config.epochs}  loss {s.loss:.3f} (box {s.box_loss:.3f} "
@@ -79,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
             flush=True,
         )
 
-    result = train_detector(config, on_epoch=on_epoch, on_batch=on_batch)
+    result = train_detector(config, on_epoch=on_epoch, on_batch=bars.on_batch)
     print(
         f"exported epoch {result.best_epoch} (val mAP@0.5 {result.best_map50:.3f}) -> "
         f"{result.out}  [{result.seconds:.0f}s]"

@@ -11,7 +11,9 @@
 * the uncertainty: the ``sigma``-sigma ellipse of the projected object origin from the position
   covariance (linearised projection), and/or the ellipse of the predicted box centre from the
   innovation covariance ``S`` (the predicted box itself is drawn dashed);
-* a label ``class #id status`` coloured by status (tracking green, predicted orange, lost red).
+* a label ``#id class status score [box source]`` (:func:`label_text`) coloured by status
+  (tracking green, predicted orange, lost red), on a darkened box behind the text
+  (:func:`draw_label`) so that it reads on any image.
 """
 
 from __future__ import annotations
@@ -39,7 +41,9 @@ __all__ = [
     "OverlayStyle",
     "OverlayVideoWriter",
     "bbox_corners",
+    "draw_label",
     "draw_overlay",
+    "label_text",
     "projected_position_cov",
     "show",
 ]
@@ -262,9 +266,46 @@ def draw_overlay(
     for item in tracks:
         _draw_track(out, camera, item, st, th, lt)
     if text:
-        cv2.putText(out, text, (8, 20), _FONT, st.font_scale, (0, 0, 0), th + 2, lt)
-        cv2.putText(out, text, (8, 20), _FONT, st.font_scale, (255, 255, 255), max(1, th - 1), lt)
+        draw_label(out, text, (8, 20), (255, 255, 255), st)
     return out
+
+
+def label_text(item: OverlayItem) -> str:
+    """``#id class status[ score][ [box source]]``, e.g. ``#0 quadrotor tracking 0.97
+    [tracker]``."""
+    label = f"#{item.object_id} {item.class_name} {item.status}"
+    if item.score is not None:
+        label += f" {item.score:.2f}"
+    if item.box_source:
+        label += f" [{item.box_source}]"
+    return label
+
+
+_LABEL_PAD = 3  # px of background around a label's text
+_LABEL_SHADE = 0.3  # a label's background keeps this share of the image's brightness
+
+
+def draw_label(out: np.ndarray, text: str, origin: tuple[int, int], color: Color,
+               style: OverlayStyle | None = None) -> tuple[int, int, int, int]:
+    """Draw ``text`` with its baseline starting at ``origin (x, y)`` (moved inside the image
+    when it would leave it) on a darkened box just larger than the text, in place.
+
+    The text is drawn once, in one thickness, so nothing drifts apart along the line (an
+    outline drawn thicker advances each glyph further). Returns the background box
+    ``(x0, y0, x1, y1)``, exclusive ends."""
+    st = style or OverlayStyle()
+    lt = cv2.LINE_AA if st.antialias else cv2.LINE_8
+    (tw, t_h), base = cv2.getTextSize(text, _FONT, st.font_scale, 1)
+    h, w = out.shape[:2]
+    p = _LABEL_PAD
+    x = int(np.clip(origin[0], p, max(p, w - tw - p)))
+    y = int(np.clip(origin[1], t_h + p, max(t_h + p, h - base - p)))
+    x0, y0 = max(0, x - p), max(0, y - t_h - p)
+    x1, y1 = min(w, x + tw + p), min(h, y + base + p)
+    roi = out[y0:y1, x0:x1]
+    roi[...] = (roi * _LABEL_SHADE).astype(np.uint8)
+    cv2.putText(out, text, (x, y), _FONT, st.font_scale, color, 1, lt)
+    return x0, y0, x1, y1
 
 
 def _draw_track(
@@ -292,18 +333,11 @@ def _draw_track(
         anchor = a[np.argmin(a[:, 1])]
     if has_pose:
         anchor = _draw_pose(out, camera, item, color, st, th, lt, anchor)
-    label = f"{item.class_name} #{item.object_id} {item.status}"
-    if item.score is not None:
-        label += f" {item.score:.2f}"
-    if item.box_source:
-        label += f" [{item.box_source}]"
     if anchor is None or not np.all(np.isfinite(anchor)):
         return  # nothing of this object is drawn: no label either
-    h, w = out.shape[:2]
-    x = int(np.clip(anchor[0], 0, max(0, w - 10)))
-    y = int(np.clip(anchor[1] - 6, 12, max(12, h - 2)))
-    cv2.putText(out, label, (x, y), _FONT, st.font_scale, (0, 0, 0), th + 2, lt)
-    cv2.putText(out, label, (x, y), _FONT, st.font_scale, color, max(1, th - 1), lt)
+    lim = _COORD_LIMIT
+    origin = (int(np.clip(anchor[0], -lim, lim)), int(np.clip(anchor[1] - 6, -lim, lim)))
+    draw_label(out, label_text(item), origin, color, st)
 
 
 def _draw_pose(
@@ -339,9 +373,9 @@ def _draw_pose(
 
 
 class OverlayVideoWriter(VideoWriter):
-    """The overlay video: mp4v in .mp4 (MJPG in .avi as a fallback when mp4v cannot be opened,
-    in which case ``path`` becomes the .avi); other extensions use
-    :func:`raptor.pipeline.video.default_codecs`.
+    """The overlay video: H.264 in .mp4 / .m4v / .mov (PyAV; :class:`VideoWriter`), else
+    OpenCV's mp4v, else MJPG in .avi (``path`` becomes the .avi); other extensions use
+    :func:`raptor.pipeline.video.default_codecs`. ``codec`` names what was used.
 
     Raises:
         InputError: naming the file when no codec can be opened.

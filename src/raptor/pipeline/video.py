@@ -1,7 +1,12 @@
-"""Video writing with ``cv2.VideoWriter``: codec choice with fallbacks, lossless output.
+"""Video writing: H.264 with PyAV for .mp4, ``cv2.VideoWriter`` codecs with fallbacks, lossless
+output.
 
-* :class:`VideoWriter` opens the first codec of a list that this OpenCV build can write (FFmpeg
-  backend), checks every frame's size and converts grey/BGRA frames to BGR.
+* :class:`VideoWriter` writes .mp4 / .m4v / .mov as H.264 (yuv420p) with PyAV's bundled FFmpeg
+  (:func:`h264_encoder`: libx264 in PyAV's wheels), the format browsers and players play; when
+  PyAV or an H.264 encoder is missing it falls back, with a warning, to the first codec of a
+  list that this OpenCV build can write (FFmpeg backend; mp4v is MPEG-4 Part 2, which browsers
+  do not play). ``codec`` says which was used. It checks every frame's size and converts
+  grey/BGRA frames to BGR.
 * :data:`LOSSLESS_CODECS` are the fourccs whose decoded frames equal the written ones bit for bit
   with this build (checked by the tests): FFV1 (in .mkv or .avi) and HFYU (.avi).
 * :func:`write_video` writes a list of frames in one call.
@@ -9,16 +14,43 @@
 
 from __future__ import annotations
 
+import functools
+import logging
 import math
 from collections.abc import Iterable
+from fractions import Fraction
 from pathlib import Path
+from typing import Any, cast
 
 import cv2
 import numpy as np
 
 from raptor.errors import InputError
 
-__all__ = ["LOSSLESS_CODECS", "VideoWriter", "default_codecs", "write_video"]
+__all__ = [
+    "H264_ENCODERS",
+    "H264_EXTENSIONS",
+    "LOSSLESS_CODECS",
+    "VideoWriter",
+    "default_codecs",
+    "h264_encoder",
+    "write_video",
+]
+
+log = logging.getLogger(__name__)
+
+#: FFmpeg H.264 encoders tried with PyAV, best first (PyAV's wheels bundle libx264).
+H264_ENCODERS: tuple[str, ...] = ("libx264", "libopenh264", "h264")
+#: Extensions written as H.264 by default.
+H264_EXTENSIONS: tuple[str, ...] = (".mp4", ".m4v", ".mov")
+#: libx264 settings: visually lossless for overlays, a few ms per 640 x 480 frame.
+_X264_OPTIONS = {"crf": "20", "preset": "veryfast"}
+
+#: Names of the OpenCV fourccs, for :attr:`VideoWriter.codec`.
+_FOURCC_NAMES = {
+    "mp4v": "MPEG-4 Part 2", "avc1": "H.264", "MJPG": "Motion JPEG", "XVID": "MPEG-4 Part 2",
+    "FFV1": "FFV1 (lossless)", "HFYU": "HuffYUV (lossless)", "VP80": "VP8", "VP90": "VP9",
+}
 
 #: (fourcc, extension) pairs that round-trip frames exactly through cv2.VideoCapture.
 LOSSLESS_CODECS: tuple[tuple[str, str], ...] = (
@@ -48,6 +80,61 @@ def default_codecs(path: str | Path, lossless: bool = False) -> tuple[str, ...]:
     }.get(ext, ("mp4v", "MJPG"))
 
 
+@functools.cache
+def h264_encoder() -> str | None:
+    """The first of :data:`H264_ENCODERS` that PyAV can open for writing, or None (PyAV not
+    installed, or its FFmpeg has no H.264 encoder)."""
+    try:
+        import av
+    except ImportError:
+        return None
+    for name in H264_ENCODERS:
+        try:
+            return str(av.codec.Codec(name, "w").name)  # "h264": FFmpeg's default encoder
+        except Exception:  # PyAV raises several kinds for an unknown codec
+            continue
+    return None
+
+
+class _H264Output:
+    """An H.264 (yuv420p) video written with PyAV; odd frame sizes are padded to even by
+    repeating the last row / column (yuv420p needs even sizes)."""
+
+    def __init__(self, path: Path, fps: float, size: tuple[int, int], encoder: str) -> None:
+        import av
+
+        self._av = av
+        self.container: Any = av.open(str(path), mode="w",
+                                      container_options={"movflags": "+faststart"})
+        try:
+            options = _X264_OPTIONS if encoder == "libx264" else {}
+            self.stream: Any = cast(Any, self.container.add_stream(
+                encoder, rate=Fraction(fps).limit_denominator(1001000), options=options))
+            self.pad = (size[0] % 2, size[1] % 2)
+            self.stream.width = size[0] + self.pad[0]
+            self.stream.height = size[1] + self.pad[1]
+            self.stream.pix_fmt = "yuv420p"
+        except BaseException:
+            self.container.close()
+            raise
+
+    def write(self, bgr: np.ndarray) -> None:
+        if self.pad != (0, 0):
+            bgr = cv2.copyMakeBorder(bgr, 0, self.pad[1], 0, self.pad[0], cv2.BORDER_REPLICATE)
+        frame = self._av.VideoFrame.from_ndarray(bgr, format="bgr24")
+        for packet in self.stream.encode(frame):
+            self.container.mux(packet)
+
+    def close(self) -> None:
+        """Flush the encoder (PyAV's ``container.close()`` alone drops the frames it still
+        holds) and finish the file."""
+        try:
+            for packet in self.stream.encode(None):
+                self.container.mux(packet)
+        finally:
+            self.container.close()
+
+
 class VideoWriter:
     """Write BGR frames of one size to a video file.
 
@@ -55,9 +142,20 @@ class VideoWriter:
         path: output file; its folder is created. Its extension selects the container.
         fps: frame rate (frames per second, > 0).
         size: ``(width, height)`` of every frame in pixels.
-        codecs: fourccs to try in order (default :func:`default_codecs`); the first that opens
-            is used (``fourcc``).
+        codecs: OpenCV fourccs to try in order (default :func:`default_codecs`); the first that
+            opens is used (``fourcc``). Given, no H.264 is tried.
         lossless: choose lossless codecs (FFV1 / HFYU) by default.
+        h264: write H.264 with PyAV (default: for :data:`H264_EXTENSIONS` when ``codecs`` is not
+            given and not ``lossless``); falls back to the OpenCV codecs, with a warning, when
+            PyAV has no H.264 encoder or cannot open the file.
+
+    Attributes:
+        codec: what the file is encoded with, e.g. ``"H.264, libx264"`` or ``"MPEG-4 Part 2,
+            OpenCV mp4v"``.
+        fourcc: ``"avc1"`` for H.264 written with PyAV, else the OpenCV fourcc.
+
+    The file is complete once :meth:`close` ran (the sinks call it in ``finally``, so an
+    interrupted run still leaves a playable video of the frames written).
 
     Raises:
         InputError: naming the file when no codec can be opened for it.
@@ -71,8 +169,9 @@ class VideoWriter:
         *,
         codecs: Iterable[str] | None = None,
         lossless: bool = False,
+        h264: bool | None = None,
     ) -> None:
-        self._writer: cv2.VideoWriter | None = None
+        self._writer: cv2.VideoWriter | _H264Output | None = None
         self.path = Path(path)
         if not (math.isfinite(fps) and fps > 0):
             raise ValueError(f"fps must be positive, got {fps}")
@@ -89,6 +188,33 @@ class VideoWriter:
                 f"cannot create the video's folder: {exc.strerror or exc}", self.path
             ) from exc
         self.fourcc = ""
+        self.codec = ""
+        if h264 is None:
+            h264 = codecs is None and not lossless and self.path.suffix.lower() in H264_EXTENSIONS
+        if h264:
+            self._writer = self._open_h264()
+        if self._writer is None:
+            self._open_opencv(tried)
+        self.frames_written = 0
+
+    def _open_h264(self) -> _H264Output | None:
+        """The PyAV H.264 output, or None (logged) when it cannot be opened."""
+        encoder = h264_encoder()
+        if encoder is None:
+            log.warning("no H.264 encoder (PyAV with libx264: pip install av); %s is written "
+                        "with OpenCV's codecs, which browsers may not play", self.path)
+            return None
+        try:
+            out = _H264Output(self.path, self.fps, self.size, encoder)
+        except Exception as exc:  # any PyAV / FFmpeg error: use OpenCV
+            log.warning("cannot write %s as H.264 with %s (%s); trying OpenCV's codecs",
+                        self.path, encoder, exc)
+            return None
+        self.fourcc = "avc1"
+        self.codec = f"H.264, {encoder}"
+        return out
+
+    def _open_opencv(self, tried: tuple[str, ...]) -> None:
         for code in tried:
             if len(code) != 4:
                 raise ValueError(f"a fourcc has 4 characters, got {code!r}")
@@ -98,16 +224,15 @@ class VideoWriter:
             if writer.isOpened():
                 self._writer = writer
                 self.fourcc = code
-                break
+                self.codec = f"{_FOURCC_NAMES.get(code, code)}, OpenCV {code}"
+                return
             writer.release()
-        if self._writer is None:
-            raise InputError(
-                f"cannot open a video writer (tried codecs {', '.join(tried)}): check the folder "
-                "is writable and the extension is a container this OpenCV build can write "
-                "(.mp4, .avi, .mkv)",
-                self.path,
-            )
-        self.frames_written = 0
+        raise InputError(
+            f"cannot open a video writer (tried codecs {', '.join(tried)}): check the folder "
+            "is writable and the extension is a container this OpenCV build can write "
+            "(.mp4, .avi, .mkv)",
+            self.path,
+        )
 
     @property
     def is_open(self) -> bool:
@@ -135,10 +260,12 @@ class VideoWriter:
         self.frames_written += 1
 
     def close(self) -> None:
-        """Finish the file (idempotent)."""
-        if self._writer is not None:
-            self._writer.release()
-            self._writer = None
+        """Finish the file: flush the encoder and write the index (idempotent)."""
+        writer, self._writer = self._writer, None
+        if isinstance(writer, _H264Output):
+            writer.close()
+        elif writer is not None:
+            writer.release()
 
     def __enter__(self) -> VideoWriter:
         return self

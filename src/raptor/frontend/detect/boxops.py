@@ -1,5 +1,10 @@
 """Box operations for detectors: IoU, NMS, letterboxing and coordinate conversions (numpy).
 
+NMS: :func:`fast_nms` (``cv2.dnn.NMSBoxes`` / ``NMSBoxesBatched``) is what the detectors use;
+:func:`nms` and :func:`batched_nms` are the numpy reference it is tested against (same kept
+indices in the same order, score ties included) and its fallback where OpenCV's conventions
+differ.
+
 Two pixel conventions meet here:
 
 * *edge* coordinates (what YOLO networks and YOLO label files use): pixel ``i`` spans
@@ -13,6 +18,7 @@ Two pixel conventions meet here:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -23,6 +29,7 @@ __all__ = [
     "box_iou",
     "cxcywh_to_xyxy",
     "edges_to_inclusive",
+    "fast_nms",
     "inclusive_to_edges",
     "letterbox",
     "nms",
@@ -121,6 +128,51 @@ def batched_nms(
     span = float(np.abs(boxes).max()) * 2.0 + 1.0
     offset = np.asarray(class_ids, dtype=np.float64).reshape(-1, 1) * span
     return nms(boxes + offset, scores, iou_threshold)
+
+
+def fast_nms(
+    boxes_xyxy: np.ndarray, scores: np.ndarray, iou_threshold: float,
+    class_ids: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`nms` (``class_ids`` None) or :func:`batched_nms` with OpenCV's ``cv2.dnn`` NMS.
+
+    Same greedy rule, same result: boxes visited in decreasing score order (stable sort: ties
+    keep the lower index first), a box is kept when its IoU with every kept box is
+    ``<= iou_threshold``. Returns the kept indices ``(k,)`` int64 in that order.
+
+    Where OpenCV's conventions differ from the reference, the numpy reference runs instead:
+    a score ``<= 0`` (cv2 keeps only scores ``> score_threshold >= 0``), scores that float32
+    does not hold exactly (cv2 sorts float32 scores), non-finite boxes, and boxes of zero or
+    negative width or height (cv2 counts two empty boxes as overlapping fully). cv2 computes
+    the IoU in float32 after a double division, so an IoU within float32 rounding (~1e-7) of
+    the threshold could in principle be decided differently; none was found in the oracle
+    test's exact-threshold and quantised cases.
+    """
+    boxes = np.asarray(boxes_xyxy, dtype=np.float64).reshape(-1, 4)
+    scores = np.asarray(scores, dtype=np.float64).reshape(-1)
+    if boxes.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    wh = boxes[:, 2:4] - boxes[:, 0:2]
+    scores32 = scores.astype(np.float32)
+    if (
+        not np.all(np.isfinite(boxes))
+        or not np.all(wh > 0.0)
+        or not np.all(scores > 0.0)
+        or not np.array_equal(scores32.astype(np.float64), scores)
+    ):
+        if class_ids is None:
+            return nms(boxes, scores, iou_threshold)
+        return batched_nms(boxes, scores, class_ids, iou_threshold)
+    # the stubs ask for sequences; cv2 takes the arrays as Rect2d / float / int vectors
+    xywh: Any = np.concatenate([boxes[:, 0:2], wh], axis=1)
+    s32: Any = scores32
+    thr = float(iou_threshold)
+    if class_ids is None:
+        idx = cv2.dnn.NMSBoxes(xywh, s32, 0.0, thr)
+    else:
+        ids: Any = np.asarray(class_ids).reshape(-1).astype(np.int32)
+        idx = cv2.dnn.NMSBoxesBatched(xywh, s32, ids, 0.0, thr)
+    return np.asarray(idx, dtype=np.int64).reshape(-1)
 
 
 @dataclass(frozen=True)

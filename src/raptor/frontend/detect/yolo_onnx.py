@@ -34,11 +34,10 @@ from raptor.errors import InputError
 from raptor.frontend.detect import Detection, DetectorConfig, map_class_name
 from raptor.frontend.detect.boxops import (
     LetterboxInfo,
-    batched_nms,
     cxcywh_to_xyxy,
     edges_to_inclusive,
+    fast_nms,
     letterbox,
-    nms,
     unletterbox_xyxy,
 )
 
@@ -211,9 +210,9 @@ def decode_predictions(
     boxes = unletterbox_xyxy(cxcywh_to_xyxy(pred[:, :4]), info)
     scores64 = scores.astype(np.float64)
     if class_agnostic:
-        idx = nms(boxes, scores64, iou_threshold)
+        idx = fast_nms(boxes, scores64, iou_threshold)
     else:
-        idx = batched_nms(boxes, scores64, class_ids, iou_threshold)
+        idx = fast_nms(boxes, scores64, iou_threshold, class_ids)
     idx = idx[:max_detections]
     boxes_incl = edges_to_inclusive(boxes[idx], info.src_width, info.src_height)
     return RawDetections(boxes_incl, scores64[idx], class_ids[idx].astype(np.int64))
