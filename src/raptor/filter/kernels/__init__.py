@@ -32,9 +32,7 @@ from __future__ import annotations
 from .boxes import (
     box_residual,
     canonicalize_box,
-    min_area_rect,
-    min_area_rect_buf,
-    rect_work_size,
+    rect_batch,
 )
 from .core import (
     FASTMATH,
@@ -85,8 +83,6 @@ __all__ = [
     "mat_to_quat",
     "max_variance_ratio",
     "measure_kernel",
-    "min_area_rect",
-    "min_area_rect_buf",
     "pin_symmetry",
     "predict_kernel",
     "project_points",
@@ -96,7 +92,7 @@ __all__ = [
     "q_mul",
     "q_to_mat",
     "quat_mean",
-    "rect_work_size",
+    "rect_batch",
     "sigma_points",
     "solve_gain",
     "transform_kernel",
