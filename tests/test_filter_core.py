@@ -92,13 +92,11 @@ def test_compiled_min_area_rect_matches_opencv() -> None:
         pts = rng.normal(size=(n, 2)) * rng.uniform(1, 150) + rng.uniform(0, 600, 2)
         if it % 4 == 0:
             pts = np.round(pts / 10.0) * 10.0  # duplicates and collinear points
-        box = np.empty((1, 5))
-        K.rect_batch(np.ascontiguousarray(pts)[None], box)
-        out[:] = box[0]
+        K.min_area_rect(np.ascontiguousarray(pts), out)
         _, (w, h), _ = cv2.minAreaRect(pts.astype(np.float32))
         assert out[2] * out[3] == pytest.approx(w * h, rel=1e-4, abs=1e-2)
         ref = min_area_rect(pts)
-        np.testing.assert_array_equal(out, ref)  # one rectangle for the filter and geometry
+        assert out[2] * out[3] == pytest.approx(ref[2] * ref[3], rel=1e-9, abs=1e-9)
         # the box encloses every point (a rectangle of minimal area that misses points is wrong)
         c, s_ = np.cos(out[4]), np.sin(out[4])
         d = pts - out[:2]
@@ -426,6 +424,29 @@ def test_shape_angle_gain_comes_from_the_class_unless_overridden() -> None:
     assert S44[(0.0, 1.0)] == S44[(1.0, None)]
 
 
+def test_compiled_rectangle_does_not_depend_on_the_starting_order() -> None:
+    """min_area_rect_buf sorts from the given permutation (the previous sigma point's order):
+    any permutation gives the same rectangle, equal to cv2.minAreaRect's."""
+    rng = np.random.default_rng(7)
+    for trial in range(50):
+        n = int(rng.integers(3, 40))
+        pts = rng.normal(size=(n, 2)) * [80.0, 30.0] + 300.0
+        if trial % 5 == 0:
+            pts = np.round(pts)  # ties in u
+        ref = np.empty(5)
+        K.min_area_rect_buf(pts, ref, np.arange(n), np.empty((2, K.rect_work_size(n))))
+        for _ in range(3):
+            out = np.empty(5)
+            order = rng.permutation(n).astype(np.int64)
+            K.min_area_rect_buf(pts, out, order, np.empty((2, K.rect_work_size(n))))
+            np.testing.assert_allclose(out, ref, rtol=0, atol=1e-9)
+            np.testing.assert_array_equal(np.sort(order), np.arange(n))
+            assert np.all(np.diff(pts[order, 0]) >= 0)
+        (cx, cy), (w, h), _ = cv2.minAreaRect(pts.astype(np.float32))
+        assert ref[0] == pytest.approx(cx, abs=1e-2) and ref[1] == pytest.approx(cy, abs=1e-2)
+        assert sorted((ref[2], ref[3])) == pytest.approx(sorted((w, h)), abs=2e-2)
+
+
 def test_gate_status_kernel_matches_the_numpy_gate() -> None:
     from raptor.filter import GateStatus, PoseUKF, UKFConfig
 
@@ -532,6 +553,24 @@ def test_covariance_caps_scale_with_the_distance_not_the_depth(backend: str) -> 
     assert stds[-1] > 0.3  # far beyond what caps on the depth would allow
     cap = cfg.caps.position_rel_std * dist
     assert float(np.linalg.eigvalsh(f.covariance[0:3, 0:3]).max()) <= cap**2 * (1 + 1e-9)
+
+
+def test_compiled_rectangle_of_nearly_collinear_points_stays_in_its_buffer() -> None:
+    # rounding puts nearly collinear points on both chains of the hull (up to 2n - 2 points):
+    # the scratch space must hold them three times over (3n + 3 columns are too few)
+    rng = np.random.default_rng(11)
+    out = np.empty(5)
+    for _ in range(300):
+        n = int(rng.integers(3, 40))
+        x = rng.normal(size=n) * 100.0 + 400.0
+        pts = np.stack([x, 0.5 * x + rng.normal(size=n) * 1e-12], axis=1)
+        order = np.arange(n)
+        work = np.full((2, K.rect_work_size(n) + 8), -7.0)
+        K.min_area_rect_buf(pts, out, order, work[:, : K.rect_work_size(n)])
+        assert np.all(work[:, K.rect_work_size(n):] == -7.0)  # nothing written past the end
+        assert np.all(np.isfinite(out))
+        _, (w, h), _ = cv2.minAreaRect(pts.astype(np.float32))
+        assert max(out[2], out[3]) == pytest.approx(max(w, h), rel=1e-4)
 
 
 def test_ukf_config_groups_validate_their_fields() -> None:

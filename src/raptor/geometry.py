@@ -631,9 +631,10 @@ def min_area_rect(points_px: ArrayLike, *, backend: RectBackend = "auto") -> Flo
     rectangles have the same minimum area (an acute triangle's hull: one per side) one of them is
     returned; the numba backend's choice depends only on the point set, not on the point order.
 
-    The filter's compiled measurement model uses the same kernel
-    (:data:`raptor.filter.kernels.rect_batch`), so the filter's boxes and the simulator's agree
-    to the bit.
+    The filter's compiled measurement model has its own rectangle kernel
+    (:func:`raptor.filter.kernels.min_area_rect_buf`); the two agree to about 1e-9 px, not to the
+    bit, and may pick different rectangles among near-tied ones (docs/FILTER.md, "Three
+    minimum-area rectangles").
 
     Args:
         points_px: ``(..., n, 2)`` pixel coordinates, ``n >= 1``.

@@ -32,7 +32,9 @@ from __future__ import annotations
 from .boxes import (
     box_residual,
     canonicalize_box,
-    rect_batch,
+    min_area_rect,
+    min_area_rect_buf,
+    rect_work_size,
 )
 from .core import (
     FASTMATH,
@@ -83,6 +85,8 @@ __all__ = [
     "mat_to_quat",
     "max_variance_ratio",
     "measure_kernel",
+    "min_area_rect",
+    "min_area_rect_buf",
     "pin_symmetry",
     "predict_kernel",
     "project_points",
@@ -92,7 +96,7 @@ __all__ = [
     "q_mul",
     "q_to_mat",
     "quat_mean",
-    "rect_batch",
+    "rect_work_size",
     "sigma_points",
     "solve_gain",
     "transform_kernel",

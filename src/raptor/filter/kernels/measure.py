@@ -14,7 +14,7 @@ from numba import njit
 
 from raptor.filter.codes import GateCode
 
-from .boxes import box_residual, rect_batch
+from .boxes import box_residual, min_area_rect_buf, rect_work_size
 from .core import FASTMATH as _FM
 from .core import N_ERR, N_SIGMA, N_STATE, cholesky_lower, mahalanobis2, q_to_mat, sigma_points
 
@@ -90,14 +90,14 @@ def measure_kernel(
     uv = np.empty((n, 2))
     Z = np.empty((N_SIGMA, 5))
     Rm = np.empty((3, 3))
-    UV = np.empty((N_SIGMA, n, 2))
+    order = np.arange(n)  # kept from one sigma point to the next (nearly sorted)
+    work = np.empty((2, rect_work_size(n)))
     # sigma points whose object would lie (partly) behind the camera, which a wide position
     # spread produces, are clamped at a tenth of the mean depth so their boxes stay finite
     z_min = max(1e-6, 0.1 * x[2])
     for i in range(N_SIGMA):
         project_points(X[i, 0:3], X[i, 6:10], pts, K, dist, uv, Rm, z_min)
-        UV[i] = uv
-    rect_batch(UV, Z)
+        min_area_rect_buf(uv, Z[i], order, work)
     # box mean about Z[0] (residuals, then add), as geometry.box_mean
     r = np.empty(5)
     acc = np.zeros(5)
