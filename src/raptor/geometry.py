@@ -28,7 +28,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from raptor._jit import compiled
+from raptor._jit import numba_disabled
 
 __all__ = [
     "box_add",
@@ -395,179 +395,18 @@ def box_mean(boxes: ArrayLike, weights: ArrayLike) -> FloatArray:
 # --------------------------------------------------------------------------------------------
 
 
-def _rect_kernel(pts: FloatArray, out: FloatArray) -> None:  # pragma: no cover - compiled
-    """Min-area rectangles of ``pts (B, n, 2)`` into ``out (B, 5)`` (canonical form).
-
-    Per batch element: the Akl-Toussaint filter (for n > 12), Andrew's monotone-chain convex hull
-    (insertion sort; collinear and repeated points dropped), then for each hull edge the bounding
-    rectangle aligned with it (the minimum-area rectangle has a side collinear with a hull edge).
-    Written for numba's nopython mode; it is also valid (slow) Python.
-    """
-    nb = pts.shape[0]
-    n = pts.shape[1]
-    xs = np.empty(n)
-    ys = np.empty(n)
-    hx = np.empty(2 * n + 1)
-    hy = np.empty(2 * n + 1)
-    for b in range(nb):
-        ox = pts[b, 0, 0]
-        oy = pts[b, 0, 1]
-        # Local copy relative to the first point; drop points strictly inside the quadrilateral
-        # of the four axis-extreme points (Akl-Toussaint), which cannot be hull vertices.
-        c = 0
-        if n > 12:
-            i0 = 0
-            i1 = 0
-            i2 = 0
-            i3 = 0
-            for i in range(1, n):
-                if pts[b, i, 0] < pts[b, i0, 0]:
-                    i0 = i
-                if pts[b, i, 1] < pts[b, i1, 1]:
-                    i1 = i
-                if pts[b, i, 0] > pts[b, i2, 0]:
-                    i2 = i
-                if pts[b, i, 1] > pts[b, i3, 1]:
-                    i3 = i
-            qx0 = pts[b, i0, 0] - ox
-            qy0 = pts[b, i0, 1] - oy
-            qx1 = pts[b, i1, 0] - ox
-            qy1 = pts[b, i1, 1] - oy
-            qx2 = pts[b, i2, 0] - ox
-            qy2 = pts[b, i2, 1] - oy
-            qx3 = pts[b, i3, 0] - ox
-            qy3 = pts[b, i3, 1] - oy
-            for i in range(n):
-                px = pts[b, i, 0] - ox
-                py = pts[b, i, 1] - oy
-                # min-x -> min-y -> max-x -> max-y runs with positive cross products (y down)
-                # for points strictly inside.
-                if (
-                    (qx1 - qx0) * (py - qy0) - (qy1 - qy0) * (px - qx0) > 0.0
-                    and (qx2 - qx1) * (py - qy1) - (qy2 - qy1) * (px - qx1) > 0.0
-                    and (qx3 - qx2) * (py - qy2) - (qy3 - qy2) * (px - qx2) > 0.0
-                    and (qx0 - qx3) * (py - qy3) - (qy0 - qy3) * (px - qx3) > 0.0
-                ):
-                    continue
-                xs[c] = px
-                ys[c] = py
-                c += 1
-        else:
-            for i in range(n):
-                xs[i] = pts[b, i, 0] - ox
-                ys[i] = pts[b, i, 1] - oy
-            c = n
-        # Insertion sort by (x, y).
-        for i in range(1, c):
-            kx = xs[i]
-            ky = ys[i]
-            j = i - 1
-            while j >= 0 and (xs[j] > kx or (xs[j] == kx and ys[j] > ky)):
-                xs[j + 1] = xs[j]
-                ys[j + 1] = ys[j]
-                j -= 1
-            xs[j + 1] = kx
-            ys[j + 1] = ky
-        # Andrew's monotone chain in one pass (collinear and repeated points dropped): the lower
-        # hull over the sorted points (steps 0..c-1), then the upper hull back over them (steps
-        # c..2c-2), which may not pop the lower hull.
-        m = 0
-        floor = 2
-        for step in range(2 * c - 1):
-            if step == c:
-                floor = m + 1
-            i = step if step < c else 2 * c - 2 - step
-            px = xs[i]
-            py = ys[i]
-            while (
-                m >= floor
-                and (
-                    (hx[m - 1] - hx[m - 2]) * (py - hy[m - 2])
-                    - (hy[m - 1] - hy[m - 2]) * (px - hx[m - 2])
-                )
-                <= 0.0
-            ):
-                m -= 1
-            hx[m] = px
-            hy[m] = py
-            m += 1
-        if m > 1:
-            m -= 1
-        best = np.inf
-        bux = 1.0
-        buy = 0.0
-        bs0 = 0.0
-        bs1 = 0.0
-        bt0 = 0.0
-        bt1 = 0.0
-        bbx = hx[0]
-        bby = hy[0]
-        bl2 = 1.0
-        for e in range(m):
-            e1 = e + 1 if e + 1 < m else 0
-            ex = hx[e1] - hx[e]
-            ey = hy[e1] - hy[e]
-            l2 = ex * ex + ey * ey
-            if l2 == 0.0:
-                continue
-            # Projections on the unnormalised edge direction (scaled by |e|) and its normal.
-            s0 = 0.0
-            s1 = l2
-            t0 = 0.0
-            t1 = 0.0
-            for q in range(m):
-                dx = hx[q] - hx[e]
-                dy = hy[q] - hy[e]
-                s = dx * ex + dy * ey
-                t = dy * ex - dx * ey
-                s0 = min(s0, s)
-                s1 = max(s1, s)
-                t0 = min(t0, t)
-                t1 = max(t1, t)
-            area = (s1 - s0) * (t1 - t0) / l2
-            if area < best:
-                best = area
-                bux = ex
-                buy = ey
-                bl2 = l2
-                bs0 = s0
-                bs1 = s1
-                bt0 = t0
-                bt1 = t1
-                bbx = hx[e]
-                bby = hy[e]
-        inv = 1.0 / math.sqrt(bl2)
-        bux *= inv
-        buy *= inv
-        bs0 *= inv
-        bs1 *= inv
-        bt0 *= inv
-        bt1 *= inv
-        sm = 0.5 * (bs0 + bs1)
-        tm = 0.5 * (bt0 + bt1)
-        w = bs1 - bs0
-        h = bt1 - bt0
-        a = math.atan2(buy, bux)
-        kq = math.floor((a + _QUARTER_PI) / _HALF_PI)
-        a -= kq * _HALF_PI
-        if a >= _QUARTER_PI:
-            a -= _HALF_PI
-            kq += 1
-        elif a < -_QUARTER_PI:
-            a += _HALF_PI
-            kq -= 1
-        if int(kq) % 2 != 0:
-            w, h = h, w
-        out[b, 0] = ox + bbx + sm * bux - tm * buy
-        out[b, 1] = oy + bby + sm * buy + tm * bux
-        out[b, 2] = w
-        out[b, 3] = h
-        out[b, 4] = a
-
-
 def _numba_kernel() -> Callable[[FloatArray, FloatArray], None] | None:
-    """The compiled rectangle kernel; None without numba or when ``RAPTOR_NO_NUMBA`` is set."""
-    return compiled(_rect_kernel)
+    """The compiled rectangle kernel, the filter's own (:func:`raptor.filter.kernels.boxes.
+    min_area_rects`, imported on first use so that this module needs no numba); None without
+    numba or when ``RAPTOR_NO_NUMBA`` is set."""
+    if numba_disabled():
+        return None
+    try:
+        from raptor.filter.kernels.boxes import min_area_rects
+    except ImportError:  # pragma: no cover - depends on the environment
+        return None
+    kernel: Callable[[FloatArray, FloatArray], None] = min_area_rects
+    return kernel
 
 
 def _min_area_rect_numpy(pts: FloatArray) -> FloatArray:
@@ -631,15 +470,15 @@ def min_area_rect(points_px: ArrayLike, *, backend: RectBackend = "auto") -> Flo
     rectangles have the same minimum area (an acute triangle's hull: one per side) one of them is
     returned; the numba backend's choice depends only on the point set, not on the point order.
 
-    The filter's compiled measurement model has its own rectangle kernel
-    (:func:`raptor.filter.kernels.min_area_rect_buf`); the two agree to about 1e-9 px, not to the
-    bit, and may pick different rectangles among near-tied ones (docs/FILTER.md, "Three
-    minimum-area rectangles").
+    The compiled backend is the filter's measurement-model kernel
+    (:func:`raptor.filter.kernels.min_area_rect_buf`), so the simulator's, the initialisation's
+    and the filter's rectangles are one implementation (docs/FILTER.md).
 
     Args:
         points_px: ``(..., n, 2)`` pixel coordinates, ``n >= 1``.
-        backend: ``"numba"`` (compiled, strict IEEE arithmetic: convex hull, then the bounding
-            rectangle of every hull edge; the default when numba is importable), ``"numpy"``
+        backend: ``"numba"`` (compiled: convex hull, then rotating calipers, near-ties within a
+            relative 1e-12 keep the first rectangle found; the default when numba is
+            importable), ``"numpy"``
             (vectorised test of all n(n-1)/2 point-pair directions; exact, for small n) or
             ``"auto"``.
     """

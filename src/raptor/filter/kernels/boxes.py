@@ -178,6 +178,17 @@ def min_area_rect_buf(
 
 
 @njit(cache=True, fastmath=_FM)
+def min_area_rects(pts: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    """Minimum-area rectangles of ``pts (B, n, 2)`` -> ``out (B, 5)``: :func:`min_area_rect_buf`
+    on each point set (the compiled backend of :func:`raptor.geometry.min_area_rect`)."""
+    n = pts.shape[1]
+    order = np.arange(n)
+    work = np.empty((2, rect_work_size(n)))
+    for b in range(pts.shape[0]):
+        min_area_rect_buf(pts[b], out[b], order, work)
+
+
+@njit(cache=True, fastmath=_FM)
 def canonicalize_box(box: np.ndarray) -> None:  # pragma: no cover
     """In place: the representation with angle in ``[-pi/4, pi/4)`` (as geometry.canonical_box)."""
     a = box[4]
