@@ -248,3 +248,18 @@ def test_errors_found_before_the_run_write_nothing(tmp_path: Path, seq: Path,
     assert _track(seq, out, "--dynamics", "no-such-model") == 2
     assert "unknown dynamics" in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--gate-prob", "2"], "--gate-prob: gate.probability must be in (0, 1)"),
+    (["--lost-after", "0"], "--lost-after: lost_after_s must be > 0 seconds"),
+    (["--front-end", "images", "--redetect", "0"], "--redetect: redetect_period_s must be > 0"),
+    (["--front-end", "images", "--min-score", "1.5"], "--min-score: tracker_min_score must be"),
+    (["--front-end", "images", "--max-per-class", "0"], "--max-per-class: max_tracks_per_class"),
+])
+def test_bad_option_values_name_the_option(tmp_path: Path, seq: Path, flags: list[str],
+                                           message: str,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    assert _track(seq, tmp_path / "out", *flags) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from typing import TypeVar
 
 T = TypeVar("T")
@@ -62,3 +63,15 @@ def parse_key_values(
             raise InputError(f"{option} expects {form}, got {item!r}")
         out[key] = value
     return out
+
+
+@contextmanager
+def for_flag(flag: str) -> Iterator[None]:
+    """Name the command-line ``flag`` in an :class:`~raptor.errors.InputError` raised while its
+    value is put into a config (the configs validate; the message should say which option)."""
+    from raptor.errors import InputError
+
+    try:
+        yield
+    except InputError as exc:
+        raise InputError(f"{flag}: {exc.problem}", exc.path, exc.line) from None

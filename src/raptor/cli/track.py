@@ -251,22 +251,25 @@ def _inside(path: Path, folder: Path) -> bool:
 
 def backend_from_args(args: argparse.Namespace, *, image_loop: bool) -> BackendConfig:
     """The back-end settings the options ask for (the configs validate the values)."""
+    from raptor.cli._common import for_flag
     from raptor.filter import GateConfig, UKFConfig
     from raptor.pipeline import BackendConfig
     from raptor.pipeline.ego import resolve_ego_poses
 
     gate = GateConfig(update_near_edge=not image_loop)
     if args.gate_prob is not None:
-        gate = dataclasses.replace(gate, probability=args.gate_prob)
-    ukf = UKFConfig(gate=gate)
-    base = BackendConfig()
-    return BackendConfig(
-        ukf=ukf,
-        lost_after_s=base.lost_after_s if args.lost_after is None else args.lost_after,
+        with for_flag("--gate-prob"):
+            gate = dataclasses.replace(gate, probability=args.gate_prob)
+    config = BackendConfig(
+        ukf=UKFConfig(gate=gate),
         use_init=False if args.no_init else None,
         dynamics=args.dynamics,
         ego_poses=resolve_ego_poses(args.ego, args.sequence),
     )
+    if args.lost_after is not None:
+        with for_flag("--lost-after"):
+            config = dataclasses.replace(config, lost_after_s=args.lost_after)
+    return config
 
 
 def boxes_job(args: argparse.Namespace) -> BoxesJob:

@@ -53,24 +53,26 @@ class ImageJob:
 def image_job(args: argparse.Namespace) -> ImageJob:
     """The image-loop job of a ``raptor track`` command line (unset options take the loop's
     defaults)."""
+    from raptor.cli._common import for_flag
     from raptor.frontend.detect.checks import DetectionCheckConfig
     from raptor.pipeline import LoopConfig
 
-    base = LoopConfig()
     checks = DetectionCheckConfig()
     if args.min_confidence is not None:
-        checks = dataclasses.replace(checks, min_score=args.min_confidence)
+        with for_flag("--min-confidence"):
+            checks = dataclasses.replace(checks, min_score=args.min_confidence)
     classes = None
     if args.classes:
         classes = tuple(c.strip() for c in args.classes.split(",") if c.strip())
-    loop = LoopConfig(
-        backend=backend_from_args(args, image_loop=True),
-        tracker=args.tracker or base.tracker, checks=checks,
-        redetect_period_s=base.redetect_period_s if args.redetect is None else args.redetect,
-        tracker_min_score=base.tracker_min_score if args.min_score is None else args.min_score,
-        protocol=bool(args.protocol), classes_of_interest=classes,
-        max_tracks_per_class=args.max_per_class,
-    )
+    loop = LoopConfig(backend=backend_from_args(args, image_loop=True), checks=checks,
+                      protocol=bool(args.protocol), classes_of_interest=classes)
+    for value, flag, field in ((args.tracker, "--tracker", "tracker"),
+                               (args.redetect, "--redetect", "redetect_period_s"),
+                               (args.min_score, "--min-score", "tracker_min_score"),
+                               (args.max_per_class, "--max-per-class", "max_tracks_per_class")):
+        if value is not None:
+            with for_flag(flag):
+                loop = dataclasses.replace(loop, **{field: value})
     return ImageJob(
         source=str(args.sequence), loop=loop, outputs=outputs_from_args(args),
         detector=args.detector or "default", camera=args.camera, objects=args.objects,
