@@ -299,7 +299,7 @@ def run_backend(job: BoxesJob, *, show_progress: bool = True) -> int:
     with RunDirectory(job.outputs.out, overwrite=job.outputs.overwrite) as run_dir:
         interrupted = _track_boxes(job, sequence, boxes, backend, run_dir, show_progress)
         result = backend.result()
-        tum = _finish_tum(run_dir, result.poses)
+        tum = finish_tum(run_dir, result.poses)
         ego = job.backend.ego_poses
         print(f"raptor track: {sequence.root}" + (f" (ego poses: {ego})" if ego else ""))
         print(result.summary_text())
@@ -366,7 +366,7 @@ class _BoxOverlay:
         self._video = outputs.video
         self._target = staged_path(outputs.video)
         self.sink = OverlaySink(sequence.camera, sequence.classes, self._target,
-                                fps=_frame_rate(sequence))
+                                fps=frame_rate(sequence))
 
     def write(self, record: FrameRecord) -> None:
         from raptor.pipeline.loop import LoopFrameResult, LoopMeasurement, Source
@@ -405,14 +405,16 @@ def commit_staged(path: Path, staged: Path) -> None:
         os.replace(staged, path)
 
 
-def _frame_rate(sequence: Sequence) -> float:
+def frame_rate(sequence: Sequence) -> float:
+    """Frames per second of a sequence from its first two timestamps (30 with fewer frames)."""
     ts = sequence.frames.timestamp
     if len(ts) > 1:
         return float(1.0 / max(float(sys.float_info.epsilon), float(ts[1] - ts[0])))
     return 30.0
 
 
-def _finish_tum(run_dir: RunDirectory, poses: PoseTable) -> dict[int, Path]:
+def finish_tum(run_dir: RunDirectory, poses: PoseTable) -> dict[int, Path]:
+    """Write tum/ under its partial name and commit it; the final paths by object id."""
     from raptor.pipeline import write_tum_files
 
     written = write_tum_files(poses, run_dir.partial("tum"))

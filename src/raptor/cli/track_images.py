@@ -14,6 +14,8 @@ from raptor.cli.track import (
     backend_from_args,
     commit_staged,
     evaluate_and_report,
+    finish_tum,
+    frame_rate,
     outputs_from_args,
     staged_path,
     write_bag,
@@ -175,10 +177,7 @@ def _run_loop(job: ImageJob, loop: ImageLoop, source: FrameSource, run_dir: RunD
 
 def _finish(outputs: Outputs, run_dir: RunDirectory, poses: PoseTable,
             stamps: Mapping[int, FrameStamp]) -> None:
-    from raptor.pipeline import write_tum_files
-
-    write_tum_files(poses, run_dir.partial("tum"))
-    run_dir.commit("tum")
+    finish_tum(run_dir, poses)
     write_bag(outputs, poses, stamps)
 
 
@@ -221,10 +220,7 @@ def _sinks(outputs: Outputs, run_dir: RunDirectory, camera: Camera,
                              BoxCsvSink(run_dir.partial("boxes.csv"))]
     if outputs.video is None and not outputs.show:
         return sinks, None
-    rate = 30.0
-    if seq is not None and len(seq.frames.timestamp) > 1:
-        rate = float(1.0 / max(float(sys.float_info.epsilon),
-                               float(seq.frames.timestamp[1] - seq.frames.timestamp[0])))
+    rate = 30.0 if seq is None else frame_rate(seq)
     video = None if outputs.video is None else staged_path(outputs.video)
     overlay = OverlaySink(camera, classes, video, fps=rate, show=outputs.show)
     sinks.append(overlay)
