@@ -17,7 +17,9 @@ and prints markdown tables:
 
 ``raptor`` runs with the sequence's camera poses (camera_poses.txt, ``BackendConfig.ego_poses``,
 like the authors' filter, which used the motion-capture ego pose); ``raptor-no-ego`` without them
-(apparent motion only; drone with ``level_camera``: upright prior).
+(apparent motion only, the default setting: the upright prior from each class's
+``camera_attitude``, a level camera for the quadrotor and one without roll for the tabletop
+classes).
 
 raptor, raptor-no-ego and filterpy start from init.csv (first-frame ground truth + uniform 2 cm
 noise: the 6-PACK protocol, and the authors' drone runs "started from the initial pose");
@@ -60,7 +62,7 @@ from raptor.eval import (
 from raptor.geometry import matrix_from_quat, quat_conjugate, quat_multiply, quat_to_rotvec
 from raptor.io import PoseTable, Sequence, load_sequence
 from raptor.objects import ObjectClass
-from raptor.pipeline import BackendConfig, TrackingResult, UprightPrior, track_boxes
+from raptor.pipeline import BackendConfig, TrackingResult, track_boxes
 from raptor.sim import TABLETOP_CLASSES, SimConfig, write_simulated_sequence
 
 TRACKERS = ("raptor", "raptor-no-ego", "raptor-first-box", "single-frame", "filterpy")
@@ -225,8 +227,9 @@ def run_one(
     res = track_boxes(seq, config=cfg)
     step = np.array([res.timing.step_median_s])
     results["raptor"] = (res.poses, step)
-    # without camera poses: apparent motion only; the drone's camera is level (upright prior)
-    cfg_ne = replace(cfg, ego_poses=None, upright=UprightPrior(level_camera=scenario == "drone"))
+    # without camera poses (the default setting): apparent motion only, the upright prior from
+    # each class's camera attitude (quadrotor: level camera; tabletop classes: no roll)
+    cfg_ne = replace(cfg, ego_poses=None)
     res_ne = track_boxes(seq, config=cfg_ne)
     results["raptor-no-ego"] = (res_ne.poses, np.array([res_ne.timing.step_median_s]))
     # with ego poses, but started from the first box instead of init.csv
@@ -369,6 +372,8 @@ def format_report(
             )
     lines += ["", "Targets (issue 3, item 9):", ""]
     lines += [f"- {t}" for t in check_targets(runs)]
+    lines += ["", "Targets without camera poses (issue 18, item 2; raptor-no-ego):", ""]
+    lines += [f"- {t}" for t in check_no_ego_targets(runs)]
     lines += [
         "",
         "raptor's translation median relative to the single-frame baseline's on the same "
@@ -404,6 +409,47 @@ def check_targets(runs: dict[str, ScenarioRun]) -> list[str]:
 
     for sc, run in runs.items():
         out += [f"{sc}, raptor: " + t for t in _targets_of(sc, run, "raptor", mark)]
+    return out
+
+
+#: Issue 18's targets without camera poses: (translation m, rotation deg) medians.
+NO_EGO_TARGETS = {"drone": (0.086, 3.2), "tabletop": (0.021, 10.0)}
+
+
+def _median_of_medians(per_seq: list[np.ndarray]) -> float:
+    meds = [float(np.median(x)) for x in per_seq if x.size]
+    return float(np.median(meds)) if meds else float("nan")
+
+
+def check_no_ego_targets(runs: dict[str, ScenarioRun]) -> list[str]:
+    """Issue 18's targets on ``raptor-no-ego``: the pooled medians and their CIs' upper ends
+    against the targets, the median over sequences of each sequence's median (the held-out
+    measure), the tabletop's worst class, and the ANEES band."""
+    out = []
+
+    def mark(ok: bool) -> str:
+        return "met" if ok else "**missed**"
+
+    for sc, run in runs.items():
+        if sc not in NO_EGO_TARGETS:
+            continue
+        t_max, r_max = NO_EGO_TARGETS[sc]
+        pool = run.pools["raptor-no-ego"]
+        st = pool.stats()
+        t_hi, r_hi = pool.median_ci("translation")[1], pool.median_ci("rotation")[1]
+        t_mm, r_mm = _median_of_medians(pool.translation), _median_of_medians(pool.rotation)
+        out.append(
+            f"{sc}: translation median {st['t_med']:.3f} m (CI upper end {t_hi:.3f}; median of "
+            f"sequence medians {t_mm:.3f}) <= {t_max} m: {mark(t_hi <= t_max)}")
+        out.append(
+            f"{sc}: rotation median {st['r_med']:.2f} deg (CI upper end {r_hi:.2f}; median of "
+            f"sequence medians {r_mm:.2f}) <= {r_max} deg: {mark(r_hi <= r_max)}")
+        if sc == "tabletop" and run.per_class:
+            worst = max((p["raptor-no-ego"].stats()["r_med"], c) for c, p in run.per_class.items())
+            out.append(f"{sc}: worst class rotation median {worst[0]:.2f} deg ({worst[1]}) "
+                       f"<= 20 deg: {mark(worst[0] <= 20.0)}")
+        out += [f"{sc}: " + t for t in _targets_of(sc, run, "raptor-no-ego", mark)
+                if t.startswith("ANEES")]
     return out
 
 

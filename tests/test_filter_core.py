@@ -319,6 +319,39 @@ def test_upright_prior_tilts_toward_up_and_keeps_yaw() -> None:
     assert abs(heading(f.quaternion) - heading(q_tilt)) < 0.05
 
 
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_upright_plane_prior_moves_only_the_tilt_out_of_the_plane(backend: str) -> None:
+    from raptor.filter import PoseUKF, UKFConfig
+    from raptor.geometry import quat_from_rotvec as qrv
+
+    obj = CLASSES["camera"]  # up axis y
+    # up axis tipped out of the camera's y-z plane (a roll of 0.3 rad) and pitched by 0.6 rad
+    q = quat_multiply(qrv(np.array([0.6, 0.0, 0.3])), upright_quaternion(obj))
+    f = PoseUKF.from_pose(obj, camera(), [0.0, 0.0, 1.0], q, rot_std=0.3,
+                          config=UKFConfig(backend=backend))
+    a = np.asarray(obj.up_axis)
+    n = np.array([1.0, 0.0, 0.0])
+    u0 = matrix_from_quat(f.quaternion) @ a
+    P0 = f.covariance[6:9, 6:9]
+    assert f.update_upright_plane(n, 0.01)
+    u1 = matrix_from_quat(f.quaternion) @ a
+    assert abs(u1 @ n) < 0.1 * abs(u0 @ n)
+    # the pitch within the plane is kept: the angle of u's projection on the y-z plane
+    assert abs(math.atan2(u1[2], -u1[1]) - math.atan2(u0[2], -u0[1])) < 0.02
+    # the covariance shrinks only along h = u x n (isotropic prior): about u and about u x h
+    # (both leave n . u unchanged to first order) it keeps the prior variance
+    h = np.cross(u0, n) / np.linalg.norm(np.cross(u0, n))
+    P1 = f.covariance[6:9, 6:9]
+    assert h @ P1 @ h < 0.05 * (h @ P0 @ h)
+    for d in (u0, np.cross(u0, h)):
+        assert d @ P1 @ d == pytest.approx(d @ P0 @ d, rel=1e-6)
+    # a class without an up axis, or std = inf: no change
+    g = PoseUKF.from_pose(CLASSES["camera"].__class__.from_size("box", (0.1, 0.1, 0.1)),
+                          camera(), [0.0, 0.0, 1.0], q)
+    assert not g.update_upright_plane(n, 0.01)
+    assert not f.update_upright_plane(n, math.inf)
+
+
 @pytest.mark.parametrize("cls", ["camera", "quadrotor"])
 def test_compiled_transform_and_upright_match_numpy(cls: str) -> None:
     from raptor.filter import PoseUKF, UKFConfig

@@ -14,6 +14,7 @@ from raptor.cli import main as cli_main
 from raptor.errors import InputError
 from raptor.objects import (
     CYLINDER_RING_POINTS,
+    CameraAttitude,
     FilterNoise,
     ObjectClass,
     builtin_classes,
@@ -396,6 +397,26 @@ def test_error_bad_symmetry_and_up(tmp_path: Path) -> None:
     ok = load_objects(_write(tmp_path, text))
     assert ok["a"].up == "-y" and ok["a"].symmetry == "z"
     np.testing.assert_array_equal(ok["a"].up_axis, [0, -1, 0])
+
+
+def test_camera_attitude_key_default_and_round_trip(tmp_path: Path) -> None:
+    err = _error(tmp_path, GOOD.replace("  b:\n", "    camera_attitude: tilted\n  b:\n"))
+    assert "bad camera_attitude 'tilted'" in err.problem and err.line == 4
+    assert "no_roll" in err.problem and "level" in err.problem
+    text = GOOD.replace("  b:\n", "    camera_attitude: LEVEL\n  b:\n")
+    ok = load_objects(_write(tmp_path, text))
+    assert ok["a"].camera_attitude == CameraAttitude.LEVEL
+    assert ok["b"].camera_attitude is None
+    # without the key: level for quadrotor dynamics (it needs the world's up), else no roll
+    lib = builtin_classes()
+    assert lib["quadrotor"].assumed_camera_attitude == CameraAttitude.LEVEL
+    assert lib["mug"].assumed_camera_attitude == CameraAttitude.NO_ROLL
+    assert ok["a"].assumed_camera_attitude == CameraAttitude.LEVEL
+    save_objects(ok, tmp_path / "out.yaml")
+    back = load_objects(tmp_path / "out.yaml")
+    assert back == ok and back["a"].camera_attitude == CameraAttitude.LEVEL
+    with pytest.raises(ValueError, match="camera_attitude"):
+        replace(lib["mug"], camera_attitude="sideways")
 
 
 def test_error_bad_vertices(tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ from raptor.cli import main as cli_main
 from raptor.errors import InputError
 from raptor.eval import EvalConfig, evaluate
 from raptor.filter.manifold import boxminus
-from raptor.geometry import min_area_rect, transform_points
+from raptor.geometry import matrix_from_quat, min_area_rect, transform_points
 from raptor.io import Sequence, load_sequence, read_poses, read_tum
 from raptor.pipeline import (
     POSE_COLUMNS,
@@ -22,6 +22,7 @@ from raptor.pipeline import (
     MirrorTest,
     Outcome,
     PoseWriter,
+    TrackingResult,
     iter_frames,
     make_backend,
     track_boxes,
@@ -296,6 +297,43 @@ def test_noise_free_with_ego_poses_stays_on_the_truth(tmp_path: Path) -> None:
     assert res.summary.rejected == 0
     t_med, r_med = _errors(seq, res.poses)
     assert t_med < 0.001 and r_med < 0.3
+
+
+def test_camera_attitude_prior_applies_only_without_ego_poses(tmp_path: Path) -> None:
+    from raptor.objects import CameraAttitude
+    from raptor.pipeline import UprightPrior
+
+    seq = _sim(tmp_path, "att", scenario="tabletop", seed=4, frames=120, class_name="laptop")
+    ego = seq.root / "camera_poses.txt"
+    runs = {
+        (att, e): track_boxes(seq, config=BackendConfig(
+            ego_poses=ego if e else None, upright=UprightPrior(camera=att)))
+        for att in (None, CameraAttitude.NO_ROLL, CameraAttitude.FREE) for e in (False, True)
+    }
+    # with camera poses the world's up is known: the camera attitude changes nothing
+    for att in (CameraAttitude.NO_ROLL, CameraAttitude.FREE):
+        np.testing.assert_array_equal(runs[(att, True)].poses.quat_xyzw,
+                                      runs[(None, True)].poses.quat_xyzw)
+    # without them the class's attitude (no roll for the laptop) is the default, and it holds
+    # the up axis near the camera's y-z plane
+    np.testing.assert_array_equal(runs[(None, False)].poses.quat_xyzw,
+                                  runs[(CameraAttitude.NO_ROLL, False)].poses.quat_xyzw)
+    up = np.asarray(seq.classes["laptop"].up_axis)
+
+    def roll_of_up(res: TrackingResult) -> float:
+        u = np.einsum("nij,j->ni", matrix_from_quat(res.poses.quat_xyzw), up)
+        return float(np.median(np.abs(u[:, 0])))
+
+    assert roll_of_up(runs[(None, False)]) < 0.5 * roll_of_up(runs[(CameraAttitude.FREE, False)])
+    assert _errors(seq, runs[(None, False)].poses)[1] < _errors(
+        seq, runs[(CameraAttitude.FREE, False)].poses)[1]
+    # `raptor track --camera-attitude free` is the library's UprightPrior(camera=FREE)
+    out = tmp_path / "cli_free"
+    assert cli_main(["track", str(seq.root), "--out", str(out), "--camera-attitude", "free",
+                     "--no-eval", "-q"]) == 0
+    poses = read_poses(out / "poses.csv", classes=seq.classes)
+    np.testing.assert_allclose(poses.position, runs[(CameraAttitude.FREE, False)].poses.position,
+                               atol=1e-6)
 
 
 def test_cli_ego_in_boxes_mode(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -386,6 +386,21 @@ def test_cli_writes_sequence_and_summary(
     np.testing.assert_allclose(rows.box, exact_boxes(scn, 0)[rows.frame], atol=1e-4)
 
 
+def test_cli_can_withhold_the_camera_poses(tmp_path: Path) -> None:
+    with_poses, without = tmp_path / "a", tmp_path / "b"
+    base = ["simulate", "--scenario", "tabletop", "--seed", "3", "--frames", "20"]
+    assert main([*base, "--out", str(with_poses)]) == 0
+    assert main([*base, "--no-camera-poses", "--out", str(without)]) == 0
+    assert (with_poses / "camera_poses.txt").exists()
+    assert not (without / "camera_poses.txt").exists()
+    # everything else is the same sequence
+    for name in ("boxes.csv", "gt.csv", "init.csv", "frames.csv"):
+        assert (with_poses / name).read_bytes() == (without / name).read_bytes()
+    # a second run over the folder without poses removes the stale file
+    assert main([*base, "--no-camera-poses", "--out", str(with_poses)]) == 0
+    assert not (with_poses / "camera_poses.txt").exists()
+
+
 def test_cli_reports_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["simulate", "--scenario", "tabletop", "--class", "unicorn", "--out",
                str(tmp_path / "x")])

@@ -73,6 +73,11 @@ def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
         help="uniform per-axis translation noise of init.csv, metres (default 0.02)",
     )
     parser.add_argument(
+        "--no-camera-poses", action="store_true",
+        help="do not write camera_poses.txt: the camera's poses are unknown to a run "
+             "(the usual case of a real camera; `raptor track` then runs without ego poses)",
+    )
+    parser.add_argument(
         "--no-shuffle", action="store_true",
         help="write every box in canonical form instead of a random equivalent representation",
     )
@@ -85,7 +90,7 @@ DESCRIPTION = """\
 Simulate a drone or tabletop scene and write a sequence directory: camera.yaml, objects.yaml,
 frames.csv, gt.csv, init.csv (ground truth at the first frame in view plus translation noise),
 boxes.csv (noisy min-area boxes of the projected object points) and camera_poses.txt (ego
-trajectory, TUM). Deterministic for a seed."""
+trajectory, TUM; withheld with --no-camera-poses). Deterministic for a seed."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -178,6 +183,7 @@ def sim_config_from_args(args: argparse.Namespace) -> SimConfig:
         n_objects=args.objects,
         noise=noise,
         init_noise_m=args.init_noise,
+        camera_poses=not args.no_camera_poses,
     )
 
 

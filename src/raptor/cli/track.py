@@ -119,6 +119,11 @@ def _add_image_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--ego", default=None, metavar="TUM",
                    help="camera poses T_world_cam (TUM) to filter in a world frame; 'auto' = "
                    "SEQ/camera_poses.txt (boxes mode and image loop)")
+    g.add_argument("--camera-attitude", choices=("no_roll", "level", "free"), default=None,
+                   help="without camera poses, what the upright prior assumes about the camera: "
+                   "no_roll (the world's up in the camera's y-z plane: a hand-held camera), "
+                   "level (also no pitch: a drone's camera), free (nothing); default: each "
+                   "class's camera_attitude (level for quadrotor dynamics, else no_roll)")
     g.add_argument("--video", type=Path, default=None, metavar="OUT.mp4",
                    help="write an overlay video (boxes mode: needs the sequence's images)")
     g.add_argument("--show", action="store_true", help="show the overlay in a window")
@@ -253,7 +258,8 @@ def backend_from_args(args: argparse.Namespace, *, image_loop: bool) -> BackendC
     """The back-end settings the options ask for (the configs validate the values)."""
     from raptor.cli._common import for_flag
     from raptor.filter import GateConfig, UKFConfig
-    from raptor.pipeline import BackendConfig
+    from raptor.objects import CameraAttitude
+    from raptor.pipeline import BackendConfig, UprightPrior
     from raptor.pipeline.ego import resolve_ego_poses
 
     gate = GateConfig(update_near_edge=not image_loop)
@@ -265,6 +271,8 @@ def backend_from_args(args: argparse.Namespace, *, image_loop: bool) -> BackendC
         use_init=False if args.no_init else None,
         dynamics=args.dynamics,
         ego_poses=resolve_ego_poses(args.ego, args.sequence),
+        upright=UprightPrior(camera=None if args.camera_attitude is None
+                             else CameraAttitude(args.camera_attitude)),
     )
     if args.lost_after is not None:
         with for_flag("--lost-after"):

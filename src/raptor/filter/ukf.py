@@ -360,6 +360,39 @@ class PoseUKF:
         self._commit(code)
         return True
 
+    def update_upright_plane(self, normal_cam: FloatArray, std_rad: float) -> bool:
+        """Half an upright prior: the class's up axis should lie in the plane through the
+        camera centre whose normal is ``normal_cam (3,)`` (camera ``x`` for a camera without
+        roll: the world's up is then somewhere in the camera's y-z plane), with std-dev
+        ``std_rad`` on ``n . u``.
+
+        Scalar pseudo-measurement ``h(x) = n . R(q) a_up = 0``; with the left rotation error
+        ``R(exp(dtheta) q) a = u + dtheta x u`` the Jacobian is ``H = (u x n)^T`` on the rotation
+        block (an EKF update). Only the tilt about the plane's in-plane axis ``n x u`` is
+        affected; the lean within the plane (the camera's unknown pitch) and the rotation about
+        ``u`` are untouched. Returns False (no change) for a class without an up axis or when
+        the update is not possible.
+        """
+        if self.obj.up_axis is None or not (std_rad > 0.0 and math.isfinite(std_rad)):
+            return False
+        n = np.asarray(normal_cam, dtype=np.float64).reshape(3)
+        n = n / np.linalg.norm(n)
+        x, P = self._x, self._P
+        u = matrix_from_quat(x[6:10]) @ self.obj.up_axis
+        H = np.zeros(12)
+        H[6:9] = np.cross(u, n)
+        PH = P @ H
+        s = float(H @ PH) + std_rad**2
+        K = PH / s
+        P_new = P - np.outer(K, K) * s
+        self._xb[:] = manifold.boxplus(x, K * (-float(n @ u)))
+        self._Pb[:] = 0.5 * (P_new + P_new.T)
+        spd = is_spd(self._Pb)
+        self._commit(StepCode.OK if spd else StepCode.OUTPUT_NOT_SPD)
+        if spd:
+            self._apply_symmetry()
+        return True
+
     def predict(self, dt: float) -> None:
         """Propagate the state ``dt`` s (``dt >= 0``; 0 is a no-op) with the dynamics model."""
         dt = float(dt)

@@ -18,6 +18,7 @@ from typing import Any
 from raptor.errors import InputError
 from raptor.filter import GateConfig, UKFConfig
 from raptor.frontend.detect.checks import DetectionCheckConfig
+from raptor.objects import CameraAttitude
 
 
 def _check_non_negative(owner: object, *names: str) -> None:
@@ -43,10 +44,10 @@ class CameraNoise:
             angular-rate std-dev.
     """
 
-    accel_std: float = 0.5
-    ang_accel_std: float = 0.5
+    accel_std: float = 1.0
+    ang_accel_std: float = 0.3
     vel_std: float = 0.3
-    angvel_std: float = 0.7
+    angvel_std: float = 0.3
 
     def __post_init__(self) -> None:
         _check_non_negative(self, *(f.name for f in fields(self)))
@@ -60,18 +61,32 @@ class UprightPrior:
     Attributes:
         std: its std-dev (rad); ``inf`` disables it.
         world_up: (3,) the world frame's up direction (with ego poses; z up by default).
-        level_camera: without ego poses, take the camera as level (world up = camera ``-y``),
-            e.g. a hovering drone's camera; not a camera looking down at a table. Without ego
-            poses and without a level camera the prior is not applied.
+        camera: without ego poses, what is assumed about the camera's attitude
+            (:class:`~raptor.objects.CameraAttitude`): ``level`` (the world's up is camera
+            ``-y``: a hovering drone's camera), ``no_roll`` (the world's up is in the camera's
+            y-z plane, at an unknown pitch: a camera looking down at a table), ``free``
+            (no prior); None: each class's ``camera_attitude`` (objects.yaml).
+        no_roll_std: the std-dev (rad) of the ``no_roll`` prior on the up axis's component
+            along camera x: how far a hand-held camera rolls, for an object standing upright.
     """
 
     std: float = 0.3
     world_up: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    level_camera: bool = False
+    camera: CameraAttitude | None = None
+    no_roll_std: float = 0.05
 
     def __post_init__(self) -> None:
-        if not self.std > 0:
-            raise InputError(f"UprightPrior.std must be > 0 (inf disables it), not {self.std}")
+        for name in ("std", "no_roll_std"):
+            if not getattr(self, name) > 0:
+                raise InputError(f"UprightPrior.{name} must be > 0 (inf disables it), "
+                                 f"not {getattr(self, name)}")
+        if self.camera is not None:
+            try:
+                object.__setattr__(self, "camera", CameraAttitude(self.camera))
+            except ValueError:
+                raise InputError(
+                    f"UprightPrior.camera must be one of {', '.join(CameraAttitude)} or None, "
+                    f"not {self.camera!r}") from None
 
 
 @dataclass(frozen=True)

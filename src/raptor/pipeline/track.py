@@ -46,7 +46,7 @@ from raptor.filter.init import pose_init_covariance
 from raptor.filter.manifold import boxminus
 from raptor.geometry import matrix_from_quat
 from raptor.io import PoseTable, TumTrajectory
-from raptor.objects import ObjectClass
+from raptor.objects import CameraAttitude, ObjectClass
 from raptor.pipeline.config import BackendConfig
 from raptor.pipeline.ego import CameraPose, cam_now_from_cam_prev, camera_pose_at
 
@@ -298,12 +298,19 @@ class FilterSetup:
         :func:`~raptor.pipeline.ego.camera_pose_at`), or None without ego poses."""
         return None if self.ego is None else camera_pose_at(self.ego, timestamp)
 
-    def up_cam(self, cam: CameraPose | None) -> np.ndarray | None:
+    def camera_attitude(self, obj: ObjectClass) -> CameraAttitude:
+        """What is assumed about the camera's attitude without ego poses: the config's
+        ``upright.camera``, else the class's
+        (:attr:`~raptor.objects.ObjectClass.assumed_camera_attitude`)."""
+        cfg = self.config.upright.camera
+        return obj.assumed_camera_attitude if cfg is None else cfg
+
+    def up_cam(self, cam: CameraPose | None, obj: ObjectClass) -> np.ndarray | None:
         """The world's up (3,) in the camera frame ``cam`` (ego), camera ``-y`` for a level
         camera without ego poses, else None."""
         if cam is not None:
             return cam[0].T @ np.asarray(self.config.upright.world_up, dtype=np.float64)
-        if self.ego is None and self.config.upright.level_camera:
+        if self.ego is None and self.camera_attitude(obj) == CameraAttitude.LEVEL:
             return np.array([0.0, -1.0, 0.0])
         return None
 
@@ -313,7 +320,7 @@ class FilterSetup:
         dyn = ukf.dynamics
         if not hasattr(dyn, "up_cam"):
             return
-        up = self.up_cam(cam) if obj.up_axis is not None else None
+        up = self.up_cam(cam, obj) if obj.up_axis is not None else None
         if obj.up_axis is not None:
             dyn.up_axis_obj = tuple(float(c) for c in obj.up_axis)  # type: ignore[attr-defined]
         dyn.up_cam = up
@@ -321,30 +328,31 @@ class FilterSetup:
     def apply_upright(self, ukf: PoseUKF, obj: ObjectClass, cam_now: CameraPose | None) -> None:
         """The upright prior (:meth:`PoseUKF.update_upright`, ``BackendConfig.upright.std``) on
         ``ukf`` of class ``obj`` whose state is in the camera frame ``cam_now``: the world's up
-        from the ego pose, camera ``-y`` with ``level_camera``; nothing for a class without an
-        ``up`` axis, without a known up, or with ``std = inf``."""
+        from the ego pose; without ego poses per :meth:`camera_attitude`: camera ``-y`` for a
+        level camera, the camera's y-z plane (:meth:`PoseUKF.update_upright_plane`) for one
+        without roll (``upright.no_roll_std``). Nothing for a class without an ``up`` axis, a
+        ``free`` camera, or an infinite std."""
         cfg = self.config.upright
-        if obj.up_axis is None or not math.isfinite(cfg.std):
+        if obj.up_axis is None:
             return
-        if cam_now is None:
-            if not cfg.level_camera:
-                return
-            g = np.array([0.0, -1.0, 0.0])
-        else:
-            g = cam_now[0].T @ np.asarray(cfg.world_up, dtype=np.float64)
-        ukf.update_upright(g, cfg.std)
+        g = self.up_cam(cam_now, obj)
+        if g is not None and math.isfinite(cfg.std):
+            ukf.update_upright(g, cfg.std)
+        elif g is None and self.ego is None and math.isfinite(cfg.no_roll_std) \
+                and self.camera_attitude(obj) == CameraAttitude.NO_ROLL:
+            ukf.update_upright_plane(np.array([1.0, 0.0, 0.0]), cfg.no_roll_std)
 
     def mirror_enabled(self, ukf: PoseUKF | None, obj: ObjectClass,
                        cam: CameraPose | None) -> bool:
         """Whether the mirrored-lean test runs for ``ukf`` of class ``obj`` in camera frame
         ``cam``: ``mirror.window_s > 0``, a class with an up axis whose dynamics uses the world's
-        up (``quadrotor``), and a known up (ego poses or ``level_camera``)."""
+        up (``quadrotor``), and a known up (ego poses or a ``level`` camera)."""
         return (
             self.config.mirror.window_s > 0.0
             and ukf is not None
             and obj.up_axis is not None
             and hasattr(ukf.dynamics, "up_cam")
-            and self.up_cam(cam) is not None
+            and self.up_cam(cam, obj) is not None
         )
 
     def soften(self, ukf: PoseUKF, obj: ObjectClass, box: np.ndarray) -> PoseUKF | None:

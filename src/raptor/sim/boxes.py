@@ -292,9 +292,11 @@ def write_ground_truth(
     out: Path,
     init_noise_m: float,
     unoccluded: Sequence[np.ndarray] | None = None,
+    camera_poses: bool = True,
 ) -> None:
     """Write everything of a sequence but its measurements: camera.yaml, objects.yaml
-    (self-contained), frames.csv, gt.csv, init.csv and camera_poses.txt (TUM, ``T_world_cam``).
+    (self-contained), frames.csv, gt.csv, init.csv and camera_poses.txt (TUM, ``T_world_cam``;
+    with ``camera_poses=False`` not written, and a stale one removed).
 
     init.csv uses the scenario seed's ``"init"`` random stream; ``unoccluded`` as in
     :func:`init_table`.
@@ -309,9 +311,11 @@ def write_ground_truth(
         init=init_table(scenario, init_noise_m, sim_rng(scenario.seed, "init"), unoccluded),
         gt=ground_truth_table(scenario),
     )
-    write_tum(
-        out / "camera_poses.txt", scenario.timestamps, scenario.p_world_cam, scenario.q_world_cam
-    )
+    poses = out / "camera_poses.txt"
+    if camera_poses:
+        write_tum(poses, scenario.timestamps, scenario.p_world_cam, scenario.q_world_cam)
+    elif poses.exists():
+        poses.unlink()
 
 
 # ---------------------------------------------------------------------- whole sequence
@@ -356,7 +360,7 @@ def write_simulated_sequence(config: SimConfig, out: Path) -> SimSummary:
     scenario = make_scenario(config)
     rng = sim_rng(config.seed, "boxes")
     boxes, is_outlier = _simulate_boxes(scenario, config.noise, rng)
-    write_ground_truth(scenario, out, config.init_noise_m)
+    write_ground_truth(scenario, out, config.init_noise_m, camera_poses=config.camera_poses)
     write_boxes(out / "boxes.csv", boxes)
     ranges = np.stack([scenario.ranges(i) for i in range(len(scenario.objects))])
     n_obj = len(scenario.objects)

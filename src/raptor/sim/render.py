@@ -377,7 +377,8 @@ def write_rendered_sequence(
     if boxes:
         write_simulated_sequence(sim_config, out)
     else:
-        write_ground_truth(make_scenario(sim_config), out, sim_config.init_noise_m)
+        write_ground_truth(make_scenario(sim_config), out, sim_config.init_noise_m,
+                           camera_poses=sim_config.camera_poses)
         stale = out / "boxes.csv"
         if stale.exists():
             stale.unlink()
@@ -392,5 +393,6 @@ def write_rendered_sequence(
         rows = (gt.object_id == obj.object_id) & (gt.visible >= 0.99)
         mask[gt.frame[rows]] = True
         unoccluded.append(mask)
-    write_ground_truth(scenario, out, sim_config.init_noise_m, unoccluded)
+    write_ground_truth(scenario, out, sim_config.init_noise_m, unoccluded,
+                       camera_poses=sim_config.camera_poses)
     return summary

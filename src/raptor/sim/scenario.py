@@ -154,6 +154,8 @@ class SimConfig:
         noise: box measurement noise.
         init_noise_m: amplitude of the uniform per-axis translation noise added to init.csv.
         max_tilt_deg: drone roll/pitch limit.
+        camera_poses: write camera_poses.txt; False withholds the camera's poses, so that a
+            run of the sequence has none (the default setting of a real camera).
     """
 
     scenario: str = "drone"
@@ -170,6 +172,7 @@ class SimConfig:
     noise: BoxNoise = field(default_factory=BoxNoise)
     init_noise_m: float = 0.02
     max_tilt_deg: float = 20.0
+    camera_poses: bool = True
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:
