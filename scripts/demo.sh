@@ -19,6 +19,8 @@ rm -rf "$out"
 # median of the held-out benchmark seeds (docs/BENCHMARKS.md, "Whole loop")
 .venv/bin/raptor simulate --scenario drone --render --seed 8 --frames 300 --out "$out/seq"
 # detection mode (no init.csv); the simulator's camera trajectory is the robot's odometry
-.venv/bin/raptor track "$out/seq" --out "$out/track" --no-init --ego auto --detector auto \
+# the default setting: no camera poses (the simulator writes camera_poses.txt; `--ego auto` would
+# use them)
+.venv/bin/raptor track "$out/seq" --out "$out/track" --no-init --detector auto \
   --video "$out/track/overlay.mp4"
 echo "demo outputs: $out/track (poses.csv, boxes.csv, tum/, metrics.json, cdf_*.png, overlay video)"
