@@ -75,3 +75,16 @@ def for_flag(flag: str) -> Iterator[None]:
         yield
     except InputError as exc:
         raise InputError(f"{flag}: {exc.problem}", exc.path, exc.line) from None
+
+
+def ego_text(ego: object | None, sequence_root: object | None) -> str:
+    """How a run handles the camera's motion, for the run's header line: the ego poses used,
+    or that there are none (and that SEQ/camera_poses.txt would give them, when it exists)."""
+    from pathlib import Path
+
+    if ego is not None:
+        return f"ego poses: {ego}"
+    text = "ego poses: none (camera motion unknown; upright prior from the camera attitude)"
+    if sequence_root is not None and (Path(str(sequence_root)) / "camera_poses.txt").is_file():
+        text += "; the sequence has camera_poses.txt: --ego auto uses it"
+    return text

@@ -294,6 +294,7 @@ def run_backend(job: BoxesJob, *, show_progress: bool = True) -> int:
     """The back-end path of ``raptor track``: load, track (writing poses.csv as it goes), write
     TUM files (and the bag and the overlay video when asked), print the summary and the
     evaluation. Interrupted (Ctrl-C, SIGTERM), it finishes the outputs of the frames done."""
+    from raptor.cli._common import ego_text
     from raptor.io import load_sequence
     from raptor.pipeline import make_backend
     from raptor.pipeline.outdir import RunDirectory
@@ -309,7 +310,7 @@ def run_backend(job: BoxesJob, *, show_progress: bool = True) -> int:
         result = backend.result()
         tum = finish_tum(run_dir, result.poses)
         ego = job.backend.ego_poses
-        print(f"raptor track: {sequence.root}" + (f" (ego poses: {ego})" if ego else ""))
+        print(f"raptor track: {sequence.root}; {ego_text(ego, sequence.root)}")
         print(result.summary_text())
         print(f"wrote {run_dir.final('poses.csv')} ({len(result.poses.frame)} rows) and "
               f"{len(tum)} TUM file(s) in {run_dir.final('tum')}")

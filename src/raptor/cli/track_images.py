@@ -141,7 +141,7 @@ def run_images(job: ImageJob, *, show_progress: bool = True) -> int:
 
 def _run_loop(job: ImageJob, loop: ImageLoop, source: FrameSource, run_dir: RunDirectory,
               seq: Sequence | None, det_text: str, show_progress: bool) -> int:
-    from raptor.cli._common import progress
+    from raptor.cli._common import ego_text, progress
     from raptor.io import read_poses
     from raptor.pipeline.sinks import StampSink
 
@@ -149,8 +149,8 @@ def _run_loop(job: ImageJob, loop: ImageLoop, source: FrameSource, run_dir: RunD
     stamps = StampSink()  # each frame's exact input stamp and frame id, for --bag-out
     sinks.insert(0, stamps)  # first: every frame poses.csv has, also when interrupted
     ego = job.loop.backend.ego_poses
-    print(f"input: {source.description}; detector: {det_text}; tracker: {job.loop.tracker}"
-          + (f"; ego poses: {ego}" if ego else ""), flush=True)
+    print(f"input: {source.description}; detector: {det_text}; tracker: {job.loop.tracker}; "
+          f"{ego_text(ego, seq.root if seq is not None else None)}", flush=True)
     total = source.length
     min_total = 100 if show_progress else 1 << 62
     result = None
