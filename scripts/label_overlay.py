@@ -1,7 +1,11 @@
 """Draw the hand-made keyframe labels of a real video onto its frames, for checking them by eye.
 
+    python scripts/label_overlay.py OUT_DIR [--name visp-cube-pillar]
     python scripts/label_overlay.py OUT_DIR [--video ../shared/real/visp-cube-handheld/video.mp4]
                                     [--labels tests/data/real/visp-cube-handheld/keyframes.csv]
+
+--name picks the video folder (visp-cube-handheld, the default, or visp-cube-pillar) for both
+paths; --video / --labels override it.
 
 Writes OUT_DIR/frame_NNNN.png for every labelled frame: the cube's angled box in red (label text
 with visible/occluded), axis-aligned boxes of other classes in blue. The video is read from the
@@ -56,9 +60,12 @@ def draw(frame: np.ndarray, rows: list[dict[str, str]]) -> np.ndarray:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("out", type=Path, help="folder for the PNGs")
-    p.add_argument("--video", type=Path, default=REAL / DEFAULT / "video.mp4")
-    p.add_argument("--labels", type=Path, default=DATA / DEFAULT / "keyframes.csv")
+    p.add_argument("--name", default=DEFAULT, help="video folder under ../shared/real")
+    p.add_argument("--video", type=Path, default=None)
+    p.add_argument("--labels", type=Path, default=None)
     args = p.parse_args()
+    args.video = args.video or REAL / args.name / "video.mp4"
+    args.labels = args.labels or DATA / args.name / "keyframes.csv"
     labels = read_labels(args.labels)
     args.out.mkdir(parents=True, exist_ok=True)
     cap = cv2.VideoCapture(str(args.video))

@@ -19,9 +19,22 @@ REAL = ROOT.parent / "shared" / "real"
 DATA = ROOT / "tests" / "data" / "real"
 WIDTH, HEIGHT = 640, 480
 # video folder -> frame count published in ../shared/real/README.md
-VIDEOS = {"visp-cube-handheld": 989}
+VIDEOS = {"visp-cube-handheld": 989, "visp-cube-pillar": 261}
 COLUMNS = ["frame", "object_id", "class", "visible", "occluded", "cx", "cy", "w", "h", "angle"]
 MIN_CUBE_KEYFRAMES = 30
+# median edge score the cube boxes of each video must exceed. The pillar cube is seen from above
+# at an angle: its silhouette is a hexagon whose minimum-area rectangle touches it only near the
+# vertices, so its scores are lower (median 1.28 with the labels, 1.02 with boxes moved by 25 px).
+MEDIAN_EDGE = {"visp-cube-handheld": 1.3, "visp-cube-pillar": 1.15}
+# unoccluded keyframes allowed to score <= 1.0, with the reason (checked by eye on overlays)
+EDGE_EXEMPT = {
+    "visp-cube-pillar": {
+        50: "hexagonal silhouette turned about 40 degrees: the rectangle touches only its vertices",
+        260: "the pillar's edge lies within 10 px of the cube's left side",
+    },
+}
+# other classes: axis-aligned boxes (angle 0) around the visible outline
+OTHER_CLASSES = {"mug": 2, "bottle": 3}
 
 pytestmark = pytest.mark.skipif(
     not REAL.is_dir(), reason=f"real videos not found at {REAL} (../shared/real next to the repo)"
@@ -137,14 +150,45 @@ def test_cube_boxes_agree_with_image(name: str) -> None:
     rows = [r for r in load(name) if r["class"] == "cube" and float(r["visible"]) > 0]
     got = scores(name, rows)
     clear = {int(r["frame"]) for r in rows if r["occluded"] == "0"}
-    low = {f: round(v, 2) for f, v in got.items() if f in clear and v <= 1.0}
+    exempt = EDGE_EXEMPT.get(name, {})
+    low = {f: round(v, 2) for f, v in got.items() if f in clear and v <= 1.0 and f not in exempt}
     assert not low, f"unoccluded boxes whose outline is not on an edge: {low}"
-    assert float(np.median(list(got.values()))) > 1.3
+    assert float(np.median(list(got.values()))) > MEDIAN_EDGE[name]
 
 
-def test_image_check_can_fail() -> None:
-    name = "visp-cube-handheld"
+@pytest.mark.parametrize("name", sorted(VIDEOS))
+def test_image_check_can_fail(name: str) -> None:
     rows = [r for r in load(name) if r["class"] == "cube" and float(r["visible"]) > 0]
     moved = [dict(r, cx=str(float(r["cx"]) - 25), cy=str(float(r["cy"]) + 25)) for r in rows]
     got = scores(name, moved)
-    assert float(np.median(list(got.values()))) <= 1.3
+    assert float(np.median(list(got.values()))) <= MEDIAN_EDGE[name]
+
+
+def test_pillar_has_only_cube_rows() -> None:
+    rows = load("visp-cube-pillar")
+    assert {(r["object_id"], r["class"]) for r in rows} == {("1", "cube")}
+
+
+def test_other_objects_handheld() -> None:
+    """Mug and bottle rows: on cube keyframes, axis-aligned, inside the image, one a frame."""
+    rows = load("visp-cube-handheld")
+    cube_frames = {int(r["frame"]) for r in rows if r["class"] == "cube"}
+    for cls, oid in OTHER_CLASSES.items():
+        mine = [r for r in rows if r["class"] == cls]
+        assert mine, f"no {cls} rows"
+        frames = [int(r["frame"]) for r in mine]
+        assert len(set(frames)) == len(frames), f"duplicate {cls} keyframe"
+        assert set(frames) <= cube_frames, f"{cls} on a frame without a cube keyframe"
+        for r in mine:
+            f = int(r["frame"])
+            assert r["object_id"] == str(oid)
+            assert 0.0 < float(r["visible"]) <= 1.0 and r["occluded"] in ("0", "1")
+            cx, cy, w, h, a = (float(r[k]) for k in ("cx", "cy", "w", "h", "angle"))
+            assert a == 0.0, f"frame {f}: {cls} box not axis-aligned"
+            assert w > 5 and h > 5, f"frame {f}: degenerate {cls} box"
+            assert cx - w / 2 >= -0.5 and cx + w / 2 <= WIDTH - 0.5, f"frame {f}: {cls} u"
+            assert cy - h / 2 >= -0.5 and cy + h / 2 <= HEIGHT - 0.5, f"frame {f}: {cls} v"
+            pts = np.array([float(r[k]) for k in ("x1", "y1", "x2", "y2", "x3", "y3", "x4", "y4")])
+            pts = pts.reshape(4, 2)
+            assert np.allclose(pts.min(0), [cx - w / 2, cy - h / 2], atol=0.11)
+            assert np.allclose(pts.max(0), [cx + w / 2, cy + h / 2], atol=0.11)
