@@ -665,7 +665,9 @@ def test_backend_ops_are_chosen_once_with_the_same_interface() -> None:
     assert isinstance(f_numba._ops, ops.NumbaOps) and f_numba._ops is ops.select_ops(True)
     assert type(f_numpy._ops) is ops.NumpyOps
     public = {n for n in vars(ops.NumpyOps) if not n.startswith("_")}
-    assert public - {"name"} <= set(vars(ops.NumbaOps))  # every step has a compiled version
+    # every step has a compiled version, but the few declared numpy-only
+    assert public - {"name", "numpy_only", *ops.NumpyOps.numpy_only} <= set(vars(ops.NumbaOps))
+    assert not set(ops.NumpyOps.numpy_only) & set(vars(ops.NumbaOps))
     # the kernels' plain-int codes are the enums' values
     assert (core.STEP_OK, core.STEP_INPUT_NOT_SPD, core.STEP_OUTPUT_NOT_SPD,
             core.STEP_REANCHOR) == tuple(StepCode)  # fmt: skip

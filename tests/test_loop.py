@@ -153,12 +153,22 @@ def test_truncated_box_rule_uncertain_prediction_complete_box_updates() -> None:
     g = gated_update(f, z_hat)
     assert g.status is GateStatus.NEAR_EDGE and g.updated
     assert np.trace(f.covariance[:3, :3]) < np.trace(uncertain().covariance[:3, :3])
-    # the same filter with a box clipped at the right border: held back
-    f2 = uncertain()
+    # the same filter with a box clipped at the right border: it updates with the sides in
+    # view only (docs/FILTER.md "Boxes cut by the border"; the cut right side is not used) ...
     cut = z_hat.copy()
     right = 319.0
     cut[2] = (right - (cut[0] - 0.5 * z_hat[2]))  # from the left edge to the border
     cut[0] = right - 0.5 * cut[2]
+    g_part = gated_update(uncertain(), cut)
+    assert g_part.status is GateStatus.NEAR_EDGE_PARTIAL and g_part.updated
+    assert g_part.sides is not None and not g_part.sides[2]
+    # ... and, without the partial update, is held back
+    backend = LoopConfig().backend
+    gate = dataclasses.replace(backend.ukf.gate, partial_near_edge=False)
+    whole_only = dataclasses.replace(backend, ukf=dataclasses.replace(backend.ukf, gate=gate))
+    setup = FilterSetup(cam, whole_only, None, truncation_test=True)
+    f2 = PoseUKF(obj, cam, np.array([0.0, 0.0, 0.8]), np.array([0, 0, 0, 1.0]),
+                 uncertain().covariance, config=whole_only.ukf)
     g2 = f2.gate(cut)
     if g2.status is GateStatus.NEAR_EDGE:
         before = f2.covariance.copy()

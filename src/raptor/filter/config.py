@@ -97,6 +97,15 @@ class GateConfig:
             ``NEAR_EDGE``) updates the filter. True suits boxes known to be complete (the
             simulator's, which exist only for objects fully in view); False suits an image
             front-end that may return truncated boxes.
+        partial_near_edge: a box near an image edge (``NEAR_EDGE``, or an outlier whose
+            predicted box is near the edge) whose *measured* box has sides at the border (the
+            edge z-test on the measured box with the measurement noise) updates the filter with
+            its other sides only: the axis-aligned extents that are in view, gated with their
+            own chi-square test (status ``NEAR_EDGE_PARTIAL``, docs/FILTER.md "Boxes cut by the
+            border"). Applies whatever ``update_near_edge`` says: a cut box is never used
+            whole. False: the whole box or nothing, as ``update_near_edge`` says.
+        partial_min_sides: the fewest sides in view (1 to 4) a partial update needs; a box
+            with fewer does not update.
     """
 
     probability: float = 0.999
@@ -104,6 +113,8 @@ class GateConfig:
     edge_z: float = 2.33
     edge_margin_px: float = 0.0
     update_near_edge: bool = True
+    partial_near_edge: bool = True
+    partial_min_sides: int = 1
 
     def __post_init__(self) -> None:
         _require(_finite(self.probability) and 0.0 < self.probability < 1.0,
@@ -115,6 +126,8 @@ class GateConfig:
         _require(_finite(self.edge_z), f"gate.edge_z must be finite, got {self.edge_z}")
         _require(_finite(self.edge_margin_px),
                  f"gate.edge_margin_px must be finite, got {self.edge_margin_px}")
+        _require(1 <= self.partial_min_sides <= 4,
+                 f"gate.partial_min_sides must be 1 to 4, got {self.partial_min_sides}")
 
     @property
     def threshold(self) -> float:

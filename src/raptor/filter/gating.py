@@ -37,6 +37,9 @@ class GateStatus(enum.Enum):
     * ``NEAR_EDGE``: inside the gate, but the predicted box comes within ``edge_z`` standard
       deviations of an image border, so the object may be partly out of view and the box
       truncated. Used for the update only when ``UKFConfig.gate.update_near_edge``.
+    * ``NEAR_EDGE_PARTIAL``: near the edge, and some sides of the *measured* box are at the
+      image border (cut); the filter was updated with the box's other sides only
+      (``UKFConfig.gate.partial_near_edge``, docs/FILTER.md "Boxes cut by the border").
     * ``REJECTED_INVALID``: not a usable box (non-finite numbers, ``w <= 0`` or ``h <= 0``).
     * ``FILTER_DIVERGED``: the prediction could not be computed (non-finite state); the track
       should be re-initialised.
@@ -45,6 +48,7 @@ class GateStatus(enum.Enum):
     ACCEPTED = "accepted"
     REJECTED_OUTLIER = "rejected_outlier"
     NEAR_EDGE = "near_edge"
+    NEAR_EDGE_PARTIAL = "near_edge_partial"
     REJECTED_INVALID = "rejected_invalid"
     FILTER_DIVERGED = "filter_diverged"
 
@@ -63,6 +67,11 @@ class GateResult:
         residual: (5,) innovation ``box_residual(z, z_hat)``.
         edge_z: (4,) z-scores of the predicted box against the left, top, right, bottom borders.
         edge_threshold: threshold of the edge z-tests.
+        sides: (4,) bool, the sides (left, top, right, bottom) of the measured box a partial
+            update used (``NEAR_EDGE_PARTIAL``, or a box the partial gate rejected), None when
+            the whole box was tested. ``d2`` and ``threshold`` are then those of the partial
+            test (chi-square with as many dof as sides); ``z_hat``, ``S`` and ``residual``
+            stay the whole box's.
     """
 
     status: GateStatus
@@ -74,6 +83,7 @@ class GateResult:
     residual: FloatArray
     edge_z: FloatArray
     edge_threshold: float
+    sides: FloatArray | None = None
 
     @property
     def accepted(self) -> bool:

@@ -40,6 +40,7 @@ from raptor.objects import ObjectClass
 from . import manifold
 from .codes import DynamicsKernel, GateCode, StepCode
 from .dynamics import DynamicsModel
+from .edge import SupportPrediction, sigma_supports
 from .gating import edge_z_scores
 from .measurement import MeasurementPrediction, unscented_measurement
 
@@ -205,6 +206,9 @@ class NumpyOps:
     """The pure-numpy reference steps (``UKFConfig(backend="numpy")``)."""
 
     name = "numpy"
+    #: steps without a compiled version: both backends run these numpy ones (boxes cut by
+    #: the image border only, :mod:`raptor.filter.edge`)
+    numpy_only = ("measure_sides", "update_sides")
 
     # ------------------------------------------------------------------ building blocks
 
@@ -312,6 +316,36 @@ class NumpyOps:
     ) -> StepCode:
         """Kalman update with the innovation ``r (5,)`` and ``pred``'s ``S`` and ``P_xz``."""
         x_new, P_new = _kalman_update(x, P, r, pred.S, pred.P_xz)
+        return self._finish(m, x_new, P_new, q_ref, x_out, P_out)
+
+    def measure_sides(
+        self, m: FilterModel, x: FloatArray, P: FloatArray, directions: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None]:
+        """The sigma points' box sides (support values ``(N, k)``) in ``directions (k, 2)``,
+        their contact points ``(N, k, 2)`` (:func:`raptor.filter.edge.sigma_supports`), the
+        Cholesky factor ``L`` of ``P`` used and the repaired input covariance (or None).
+        Numpy on both backends: only boxes cut by the image border take this step."""
+        L, P_fixed = _cholesky_or_repair(P)
+        E, contacts = sigma_supports(x, L, m.gamma, m.points, m.camera, directions)
+        return E, contacts, L, P_fixed
+
+    def update_sides(
+        self,
+        m: FilterModel,
+        x: FloatArray,
+        P: FloatArray,
+        r: FloatArray,
+        pred: SupportPrediction,
+        q_ref: FloatArray,
+        x_out: FloatArray,
+        P_out: FloatArray,
+    ) -> StepCode:
+        """Kalman update with the sides' innovation ``r (k,)`` and ``pred``'s ``S``, ``P_xs``
+        (numpy on both backends, the pinning the backend's)."""
+        try:
+            x_new, P_new = _kalman_update(x, P, r, pred.S, pred.P_xs)
+        except np.linalg.LinAlgError:
+            return StepCode.INPUT_NOT_SPD
         return self._finish(m, x_new, P_new, q_ref, x_out, P_out)
 
     def upright(

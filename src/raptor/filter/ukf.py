@@ -16,6 +16,7 @@ symmetric objects, observability). Summary:
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -33,11 +34,11 @@ from raptor.geometry import (
 )
 from raptor.objects import ObjectClass
 
-from . import manifold
+from . import edge, manifold
 from .codes import GateCode, StepCode
 from .config import UKFConfig
 from .dynamics import DynamicsModel, get_dynamics
-from .gating import GateResult, GateStatus
+from .gating import GateResult, GateStatus, chi2_threshold
 from .init import box_init_covariance, init_pose_from_box, pose_init_covariance
 from .measurement import MeasurementPrediction, measurement_noise
 from .ops import FilterModel, is_spd, numba_available, select_ops
@@ -449,9 +450,16 @@ class PoseUKF:
         prediction much less certain than the box is updated progressively
         (:class:`~raptor.filter.config.ProgressiveUpdate`).
 
+        A box near the edge whose measured box is cut by the image border updates with the
+        sides in view only (``gate.partial_near_edge``, :meth:`_update_cut`).
+
         A rejected box leaves the state untouched. Returns the gate result with ``updated`` set.
         """
         g = self.gate(z)
+        if self._maybe_cut(z, g):
+            res = self._update_cut(np.asarray(z, dtype=np.float64).reshape(5), g, force)
+            if res is not None:
+                return res
         if self._fade(g):
             g = self.gate(z)
         st = g.status
@@ -480,6 +488,84 @@ class PoseUKF:
             self._update_progressive(z, pred, inflate, n_steps)
         object.__setattr__(g, "updated", True)
         return g
+
+    # ------------------------------------------------------------------ boxes cut by the border
+
+    def _maybe_cut(self, z: FloatArray, g: GateResult) -> bool:
+        """Whether box ``z`` may be cut by the image border: ``gate.partial_near_edge``, the
+        box is near the edge (``NEAR_EDGE``, or an outlier whose predicted box is near the
+        edge) and a side of the measured box reaches the border
+        (:func:`raptor.filter.edge.cut_sides` without the prediction's contact points)."""
+        gc = self.config.gate
+        if not gc.partial_near_edge:
+            return False
+        st = g.status
+        near = st is GateStatus.NEAR_EDGE or (
+            st is GateStatus.REJECTED_OUTLIER and bool(np.nanmin(g.edge_z) < gc.edge_z)
+        )
+        if not near:
+            return False
+        cam = self.camera
+        return bool(edge.cut_sides(z, self._R_base, cam.width, cam.height, gc.edge_z,
+                                   gc.edge_margin_px).any())  # fmt: skip
+
+    def _update_cut(self, z: FloatArray, g: GateResult, force: bool) -> GateResult | None:
+        """Partial update with the sides of box ``z (5,)`` that the border does not cut
+        (:mod:`raptor.filter.edge`): each kept side is the support value of the projected
+        class points in the side's outward direction at the measured angle (an unscented
+        function of the sigma points), noise ``J R J^T``; the cut sides and the angle are not
+        used. Gated with chi-square of ``k`` dof (``gate.probability``); robust weight and
+        progressive steps as the whole box's update. Fewer than ``gate.partial_min_sides``
+        sides: no update (status ``NEAR_EDGE``, ``sides`` set: set aside, not an outlier).
+        None when no side is cut after all (the whole box's rules apply). Adaptive fading
+        does not see these boxes."""
+        gc, cam = self.config.gate, self.camera
+        dirs = edge.side_directions(z)
+        E, contacts, L = self._sigma_sides(dirs)
+        cut = edge.cut_sides(z, self._R_base, cam.width, cam.height, gc.edge_z,
+                             gc.edge_margin_px, contacts)  # fmt: skip
+        if not cut.any():
+            return None
+        keep = np.flatnonzero(~cut)
+        if keep.size < gc.partial_min_sides:
+            return dataclasses.replace(g, status=GateStatus.NEAR_EDGE, updated=False,
+                                       sides=~cut)  # fmt: skip
+        k, m = int(keep.size), self._model
+        R_s = np.ascontiguousarray(edge.support_noise(z, self._R_base)[np.ix_(keep, keep)])
+        dirs = np.ascontiguousarray(dirs[keep])
+        s_meas = edge.side_supports(z)[keep]
+        pred = edge.support_moments(E[:, keep], L, m.gamma, m.wm, m.wc, R_s)
+        d2 = edge.mahalanobis2(s_meas - pred.s_hat, pred.S)
+        thr = chi2_threshold(gc.probability, k)
+        if not (d2 <= thr or (force and math.isfinite(d2))):
+            return dataclasses.replace(g, status=GateStatus.REJECTED_OUTLIER, updated=False,
+                                       d2=d2, threshold=thr, sides=~cut)  # fmt: skip
+        inflate = 1.0
+        rp = gc.robust_probability
+        if rp is not None and d2 > chi2_threshold(rp, k):
+            inflate = d2 / chi2_threshold(rp, k)
+        n_steps = self.config.progressive.steps(float(np.max(np.diag(pred.S) / np.diag(R_s))))
+        R_step = (R_s + (inflate - 1.0) * pred.S) * n_steps
+        for _ in range(n_steps):
+            if n_steps > 1 or inflate > 1.0:
+                E, _, L = self._sigma_sides(dirs)
+                pred = edge.support_moments(E, L, m.gamma, m.wm, m.wc, R_step)
+            code = self._ops.update_sides(m, self._x, self._P, s_meas - pred.s_hat, pred,
+                                          self._q_ref, self._xb, self._Pb)  # fmt: skip
+            if code == StepCode.INPUT_NOT_SPD:
+                break
+            self._commit(code)
+        self._pred = None
+        return dataclasses.replace(g, status=GateStatus.NEAR_EDGE_PARTIAL, updated=True, d2=d2,
+                                   threshold=thr, sides=~cut)  # fmt: skip
+
+    def _sigma_sides(self, dirs: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """:meth:`NumpyOps.measure_sides` on the current state (a repaired P is kept)."""
+        E, contacts, L, P_fixed = self._ops.measure_sides(self._model, self._x, self._P, dirs)
+        if P_fixed is not None:
+            self._P = P_fixed
+            self.n_repairs += 1
+        return E, contacts, L
 
     # ------------------------------------------------------------------ internals
 

@@ -65,6 +65,7 @@ class Outcome(StrEnum):
     ACCEPTED = GateStatus.ACCEPTED.value
     REJECTED_OUTLIER = GateStatus.REJECTED_OUTLIER.value
     NEAR_EDGE = GateStatus.NEAR_EDGE.value
+    NEAR_EDGE_PARTIAL = GateStatus.NEAR_EDGE_PARTIAL.value  #: updated with the sides in view
     REJECTED_INVALID = GateStatus.REJECTED_INVALID.value
     FILTER_DIVERGED = GateStatus.FILTER_DIVERGED.value
     INITIALISED = "initialised"  #: the object's first box started its filter
@@ -531,7 +532,8 @@ class ObjectTrack:
             twin.transform_frame(*cam_now_from_cam_prev(cam_prev, cam_now))
         setup.apply_upright(twin, self.obj, cam_now)
         if box is not None and res is not None:
-            force = bool(res.updated and res.status == GateStatus.NEAR_EDGE)
+            force = bool(res.updated and res.status in (GateStatus.NEAR_EDGE,
+                                                        GateStatus.NEAR_EDGE_PARTIAL))
             res_twin = twin.update(box, force=force)
             self.mirror.llr += log_likelihood(res) - log_likelihood(res_twin)
 
