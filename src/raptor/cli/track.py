@@ -61,6 +61,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "it from its next box (default 1.0)",
     )
     parser.add_argument(
+        "--whole-cut-boxes", action="store_true",
+        help="a box cut by the image border is used whole (boxes mode) or set aside (images) "
+        "instead of updating the filter with its sides in view (docs/FILTER.md, \"Boxes cut "
+        "by the border\")",
+    )
+    parser.add_argument(
         "--dynamics", default=None, metavar="NAME",
         help="dynamics model for every object instead of each class's own "
         "(constant_velocity, static, ...)",
@@ -262,7 +268,8 @@ def backend_from_args(args: argparse.Namespace, *, image_loop: bool) -> BackendC
     from raptor.pipeline import BackendConfig, UprightPrior
     from raptor.pipeline.ego import resolve_ego_poses
 
-    gate = GateConfig(update_near_edge=not image_loop)
+    gate = GateConfig(update_near_edge=not image_loop,
+                      partial_near_edge=not getattr(args, "whole_cut_boxes", False))
     if args.gate_prob is not None:
         with for_flag("--gate-prob"):
             gate = dataclasses.replace(gate, probability=args.gate_prob)

@@ -160,7 +160,8 @@ class TrackingSummary:
         objects: distinct objects started.
         rows_tracking, rows_predicted, rows_lost: poses rows by status.
         boxes: boxes received.
-        accepted: boxes that updated a running filter (gate status ``accepted``, or
+        accepted: boxes that updated a running filter (gate status ``accepted``,
+            ``near_edge_partial`` (the sides in view of a box cut by the border), or
             ``near_edge`` with ``UKFConfig.gate.update_near_edge``).
         rejected: gated boxes that did not update it.
         initialised, reinitialised: boxes that started / re-started a filter.

@@ -15,8 +15,10 @@ Per frame, for every live track:
    (chi-square test on the squared Mahalanobis distance, 5 dof; edge z-tests): ``accepted``
    updates the filter (status ``tracking``, source ``tracker``); a rejected box (outlier) or a
    low score puts the track in *detection mode*. A ``near_edge`` box (the *predicted* box comes
-   within ``edge_z`` standard deviations of the border) updates the filter only when the
-   *measured* box is fully in view (:func:`~raptor.pipeline.track.measured_box_in_view`).
+   within ``edge_z`` standard deviations of the border) updates the filter when the
+   *measured* box is fully in view (:func:`~raptor.pipeline.track.measured_box_in_view`), and
+   with its sides in view only when the border cuts it (``near_edge_partial``,
+   docs/FILTER.md "Boxes cut by the border").
 
 **Detection** runs when a track is in detection mode, when there is no live track, and every
 ``redetect_period_s`` (drift correction and new objects). Detections pass the detection checks

@@ -455,8 +455,10 @@ class ObjectTrack:
     def update(self, box: np.ndarray) -> GateResult:
         """Gate ``box (5,)`` and update the filter with it when the gate accepts it.
 
-        With ``FilterSetup.truncation_test``, a ``near_edge`` box that did not update the
-        filter updates it when the *measured* box is fully in view
+        A box cut by the image border updates the filter with its sides in view (outcome
+        ``near_edge_partial``, ``UKFConfig.gate.partial_near_edge``, in
+        :meth:`PoseUKF.update`). With ``FilterSetup.truncation_test``, a ``near_edge`` box
+        that did not update the filter updates it when the *measured* box is fully in view
         (:func:`measured_box_in_view`). An updated box resets the rejection count and confirms
         the track at the filter's time.
         """
