@@ -8,6 +8,7 @@ outline clipped to the image.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -246,3 +247,27 @@ def test_cut_sides_rules() -> None:
     b = min_area_rect(pts)[0]
     s = (pts[0] @ fedge.side_directions(b).T).max(axis=0)
     np.testing.assert_allclose(fedge.side_supports(b), s, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("flag", "image_loop", "partial", "whole"),
+    [
+        (None, False, True, True),     # recorded boxes: the sides in view
+        (None, True, False, False),    # the image loop: set aside (the tracker's cut boxes)
+        ("sides", True, True, False),
+        ("whole", False, False, True),
+        ("aside", False, False, False),
+    ],
+)
+def test_cut_boxes_option_sets_the_gate(
+    tmp_path: Path, flag: str | None, image_loop: bool, partial: bool, whole: bool
+) -> None:
+    from raptor.cli import build_parser
+    from raptor.cli.track import backend_from_args
+
+    argv = ["track", str(tmp_path), "--out", str(tmp_path / "o")]
+    if flag is not None:
+        argv += ["--cut-boxes", flag]
+    gate = backend_from_args(build_parser().parse_args(argv), image_loop=image_loop).ukf.gate
+    assert gate.partial_near_edge is partial
+    assert gate.update_near_edge is (whole or (partial and not image_loop))

@@ -162,8 +162,9 @@ def test_truncated_box_rule_uncertain_prediction_complete_box_updates() -> None:
     g_part = gated_update(uncertain(), cut)
     assert g_part.status is GateStatus.NEAR_EDGE_PARTIAL and g_part.updated
     assert g_part.sides is not None and not g_part.sides[2]
-    # ... and, without the partial update, is held back
+    # ... and, without the partial update (the image loop's default), is held back
     backend = LoopConfig().backend
+    assert not backend.ukf.gate.partial_near_edge
     gate = dataclasses.replace(backend.ukf.gate, partial_near_edge=False)
     whole_only = dataclasses.replace(backend, ukf=dataclasses.replace(backend.ukf, gate=gate))
     setup = FilterSetup(cam, whole_only, None, truncation_test=True)

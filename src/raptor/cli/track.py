@@ -61,10 +61,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "it from its next box (default 1.0)",
     )
     parser.add_argument(
-        "--whole-cut-boxes", action="store_true",
-        help="a box cut by the image border is used whole (boxes mode) or set aside (images) "
-        "instead of updating the filter with its sides in view (docs/FILTER.md, \"Boxes cut "
-        "by the border\")",
+        "--cut-boxes", choices=("sides", "whole", "aside"), default=None,
+        help="a box cut by the image border: update the filter with its sides in view, use it "
+        "whole, or set it aside (default: sides in boxes mode, aside in the image loop, whose "
+        "tracker boxes at the border are unreliable; docs/FILTER.md, \"Boxes cut by the "
+        "border\")",
     )
     parser.add_argument(
         "--dynamics", default=None, metavar="NAME",
@@ -268,8 +269,9 @@ def backend_from_args(args: argparse.Namespace, *, image_loop: bool) -> BackendC
     from raptor.pipeline import BackendConfig, UprightPrior
     from raptor.pipeline.ego import resolve_ego_poses
 
-    gate = GateConfig(update_near_edge=not image_loop,
-                      partial_near_edge=not getattr(args, "whole_cut_boxes", False))
+    cut = args.cut_boxes or ("aside" if image_loop else "sides")
+    gate = GateConfig(update_near_edge=cut == "whole" or (cut == "sides" and not image_loop),
+                      partial_near_edge=cut == "sides")
     if args.gate_prob is not None:
         with for_flag("--gate-prob"):
             gate = dataclasses.replace(gate, probability=args.gate_prob)

@@ -170,8 +170,10 @@ class BackendConfig:
 
 
 def _image_backend() -> BackendConfig:
-    # an image front-end may return boxes cut by the border: do not update with them
-    return BackendConfig(ukf=UKFConfig(gate=GateConfig(update_near_edge=False)))
+    # an image front-end may return boxes cut by the border, and its boxes there are unreliable
+    # (docs/FILTER.md, "Boxes cut by the border"): do not update with them
+    return BackendConfig(ukf=UKFConfig(gate=GateConfig(update_near_edge=False,
+                                                       partial_near_edge=False)))
 
 
 @dataclass(frozen=True)
