@@ -34,14 +34,17 @@ HELP = "track objects from recorded boxes (back-end) or from images (the whole l
 DESCRIPTION = """\
 Track every object of SEQ with one on-manifold UKF per object_id: from SEQ/boxes.csv (or --boxes:
 boxes mode), or with the whole image loop (detector, tracker, filter) on a sequence's images, an
-image folder, a video, a camera index or a ROS 1/2 bag. Writes OUT/poses.csv (status tracking /
+image folder, a video, a camera index or a ROS 1/2 bag; there the objects may start from given
+boxes (--init-box, --select) without a detector. Writes OUT/poses.csv (status tracking /
 predicted / lost and per-axis standard deviations) and OUT/tum/<object_id>.txt; evaluates against
 SEQ/gt.csv when present. OUT belongs to one run: a second run on it fails, and the outputs of an
 earlier run are replaced only with --overwrite."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("sequence", type=Path, metavar="SEQ", help="sequence directory")
+    parser.add_argument("sequence", type=Path, metavar="SEQ",
+                        help="sequence directory (image loop: also an image folder, a video "
+                        "file, a camera index or a ROS 1/2 bag)")
     parser.add_argument("--out", type=Path, required=True, metavar="OUT", help="output directory")
     parser.add_argument(
         "--boxes", type=Path, default=None, metavar="FILE",
@@ -79,6 +82,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _add_image_args(parser: argparse.ArgumentParser) -> None:
+    from raptor.cli.init_boxes import add_init_box_arguments
+
     g = parser.add_argument_group(
         "image loop (SEQ with images/ and no boxes.csv, or --front-end images; SEQ may also be "
         "an image folder, a video file, a camera index or a ROS 1/2 bag)"
@@ -100,8 +105,10 @@ def _add_image_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--detector", default=None, metavar="NAME|MODEL",
                    help="detector: default (the shipped model), oracle (SEQ/gt_boxes.csv of a "
                    "rendered sequence), auto (the default model if a probe on the rendered "
-                   "sequence finds its objects, else the oracle, announced), or a .onnx / .pt "
-                   "model (default: default)")
+                   "sequence finds its objects, else the oracle, announced), none (no "
+                   "detection: objects start from --init-box / --select or init.csv only), or "
+                   "a .onnx / .pt model (default: default; with init boxes the run goes on "
+                   "without it when it cannot be loaded)")
     g.add_argument("--tracker", default=None, metavar="NAME",
                    help="visual tracker (default: flow)")
     g.add_argument("--redetect", type=float, default=None, metavar="S",
@@ -110,6 +117,7 @@ def _add_image_args(parser: argparse.ArgumentParser) -> None:
                    help="tracker score below which an object is re-detected (default 0.3)")
     g.add_argument("--min-confidence", type=float, default=None, metavar="X",
                    help="detection check: minimum detector confidence (default 0.5)")
+    add_init_box_arguments(g)
     g.add_argument("--protocol", action="store_true",
                    help="NOCS / 6-PACK protocol: start from init.csv, no detection")
     g.add_argument("--classes", default=None, metavar="A,B",
@@ -170,12 +178,13 @@ IMAGE_LOOP_FLAGS: tuple[tuple[str, str], ...] = (
     ("tracker", "--tracker"), ("redetect", "--redetect"), ("min_score", "--min-score"),
     ("min_confidence", "--min-confidence"), ("protocol", "--protocol"),
     ("classes", "--classes"), ("max_per_class", "--max-per-class"), ("show", "--show"),
+    ("init_box", "--init-box"), ("select", "--select"), ("init_class", "--class"),
 )
 
 
 def given_flags(args: argparse.Namespace, flags: tuple[tuple[str, str], ...]) -> list[str]:
-    """The flags of ``flags`` that the command line set (not None / False)."""
-    return [flag for dest, flag in flags if getattr(args, dest, None) not in (None, False)]
+    """The flags of ``flags`` that the command line set (not None / False / empty)."""
+    return [flag for dest, flag in flags if getattr(args, dest, None) not in (None, False, [])]
 
 
 def run(args: argparse.Namespace) -> int:

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from raptor.cli.init_boxes import InitBoxRequest
 from raptor.cli.track import (
     Outputs,
     backend_from_args,
@@ -23,14 +24,14 @@ from raptor.cli.track import (
 from raptor.errors import InputError
 
 if TYPE_CHECKING:
-    from collections.abc import Mapping
+    from collections.abc import Iterable, Mapping
 
     from raptor.camera import Camera
     from raptor.frontend.detect import Detector
-    from raptor.io import PoseTable, Sequence
+    from raptor.io import InitBox, PoseTable, Sequence
     from raptor.objects import ObjectClass
     from raptor.pipeline import LoopConfig, LoopResult, LoopSink
-    from raptor.pipeline.frames import FrameStamp
+    from raptor.pipeline.frames import Frame, FrameStamp
     from raptor.pipeline.loop import ImageLoop
     from raptor.pipeline.outdir import RunDirectory
     from raptor.pipeline.sinks import OverlaySink
@@ -39,23 +40,27 @@ if TYPE_CHECKING:
 
 @dataclasses.dataclass(frozen=True)
 class ImageJob:
-    """``raptor track`` on images: the input, how to read it, the detector and the loop."""
+    """``raptor track`` on images: the input, how to read it, the detector, the loop and the
+    objects' first boxes. ``detector`` None is the default model, which a run that starts from
+    init boxes may go without when it cannot be loaded."""
 
     source: str
     loop: LoopConfig
     outputs: Outputs
-    detector: str = "default"
+    detector: str | None = None
     camera: Path | None = None
     objects: Path | None = None
     image_topic: str | None = None
     camera_info_topic: str | None = None
     fps: float | None = None
+    init: InitBoxRequest = dataclasses.field(default_factory=InitBoxRequest)
 
 
 def image_job(args: argparse.Namespace) -> ImageJob:
     """The image-loop job of a ``raptor track`` command line (unset options take the loop's
     defaults)."""
     from raptor.cli._common import for_flag
+    from raptor.cli.init_boxes import init_box_request
     from raptor.frontend.detect.checks import DetectionCheckConfig
     from raptor.pipeline import LoopConfig
 
@@ -77,8 +82,9 @@ def image_job(args: argparse.Namespace) -> ImageJob:
                 loop = dataclasses.replace(loop, **{field: value})
     return ImageJob(
         source=str(args.sequence), loop=loop, outputs=outputs_from_args(args),
-        detector=args.detector or "default", camera=args.camera, objects=args.objects,
+        detector=args.detector, camera=args.camera, objects=args.objects,
         image_topic=args.image_topic, camera_info_topic=args.camera_info_topic, fps=args.fps,
+        init=init_box_request(args),
     )
 
 
@@ -123,24 +129,80 @@ def run_images(job: ImageJob, *, show_progress: bool = True) -> int:
     try:
         check_source_flags(job, source)
         seq = source.sequence if isinstance(source, SequenceSource) else None
-        classes = _classes(seq, job.objects)
+        classes = object_library(seq, job.objects)
+        boxes = _init_boxes(job, source, classes)
         init = seq.init if seq is not None else None
         if job.loop.protocol and init is None:
             raise InputError("--protocol starts from init.csv, which the input does not have")
+        use_init = job.loop.protocol or job.loop.backend.use_init is not False
+        if job.init.given and init is not None and use_init:
+            print("init.csv is not used: the objects start from the init boxes", flush=True)
+            use_init = False
         detector, det_text = None, "none (protocol mode)"
         if not job.loop.protocol:
-            detector, det_text = _detector(job, seq)
-        use_init = job.loop.protocol or job.loop.backend.use_init is not False
+            detector, det_text = _detector(job, seq, has_init=job.init.given or (
+                init is not None and use_init))
         loop = ImageLoop(source.camera, classes, job.loop, detector,
-                         init=init if use_init else None)
+                         init=init if use_init else None, init_boxes=boxes)
+        _say_undetectable(loop, boxes, job.init)
+        frames = _frames(job, source, loop)
         with RunDirectory(job.outputs.out, overwrite=job.outputs.overwrite) as run_dir:
-            return _run_loop(job, loop, source, run_dir, seq, det_text, show_progress)
+            return _run_loop(job, loop, source, run_dir, seq, det_text, show_progress, frames)
     finally:
         source.close()
 
 
+def _init_boxes(job: ImageJob, source: FrameSource, classes: Mapping[str, ObjectClass]
+                ) -> tuple[InitBox, ...]:
+    """The run's init boxes, resolved against the object library and the input's length; says
+    how the run starts from them."""
+    if not job.init.given:
+        return ()
+    if job.loop.protocol:
+        raise InputError("--protocol starts from init.csv: --init-box and --select do not apply")
+    if job.init.select:
+        from raptor.cli.init_boxes import check_display
+
+        check_display()
+    boxes = job.init.resolve(classes, source.length)
+    what = ", ".join(f"#{b.object_id} {b.class_name} in frame {b.frame}" for b in boxes)
+    print(f"init boxes: {what or 'drawn on the first frame (--select)'}. The tracker starts "
+          "on each box and the filter from it; the detector is not needed for them (when it "
+          "runs, detections of their class also correct them), and a lost one keeps its "
+          "tracker, which re-acquires it", flush=True)
+    return boxes
+
+
+def _say_undetectable(loop: ImageLoop, boxes: tuple[InitBox, ...],
+                      request: InitBoxRequest) -> None:
+    """Say which init-box classes the detector cannot report (re-detection cannot help them)."""
+    names = {str(b.class_name) for b in boxes}
+    if request.select:
+        names.add(request.class_name or (next(iter(loop.classes)) if len(loop.classes) == 1
+                                         else ""))
+    blind = sorted(names & set(loop.undetectable_classes))
+    if blind:
+        print(f"no detection for class(es) {', '.join(blind)} (the detector does not report "
+              "them): their objects are followed by their tracker alone, with no "
+              "re-detection; a lost one is re-acquired by its tracker", flush=True)
+
+
+def _frames(job: ImageJob, source: FrameSource, loop: ImageLoop) -> Iterable[Frame]:
+    """The frames the loop runs on: the source, whose first frame first takes the box drawn
+    on it with ``--select``."""
+    if not job.init.select:
+        return source
+    from raptor.cli.init_boxes import SelectOnFirstFrame, selected_init_box
+
+    def on_first(frame: Frame) -> None:
+        loop.add_init_boxes([selected_init_box(frame, loop.classes, job.init.class_name)])
+
+    return SelectOnFirstFrame(source, on_first)
+
+
 def _run_loop(job: ImageJob, loop: ImageLoop, source: FrameSource, run_dir: RunDirectory,
-              seq: Sequence | None, det_text: str, show_progress: bool) -> int:
+              seq: Sequence | None, det_text: str, show_progress: bool,
+              frames: Iterable[Frame]) -> int:
     from raptor.cli._common import progress
     from raptor.io import read_poses
     from raptor.pipeline.sinks import StampSink
@@ -155,7 +217,7 @@ def _run_loop(job: ImageJob, loop: ImageLoop, source: FrameSource, run_dir: RunD
     min_total = 100 if show_progress else 1 << 62
     result = None
     try:
-        result = loop.run(source, sinks,
+        result = loop.run(frames, sinks,
                           progress=lambda frames: progress(frames, total, "track", min_total))
     except KeyboardInterrupt:
         pass  # the sinks are closed: finish the outputs of the frames done
@@ -181,7 +243,7 @@ def _finish(outputs: Outputs, run_dir: RunDirectory, poses: PoseTable,
     write_bag(outputs, poses, stamps)
 
 
-def _classes(seq: Sequence | None, objects: Path | None) -> dict[str, ObjectClass]:
+def object_library(seq: Sequence | None, objects: Path | None) -> dict[str, ObjectClass]:
     """The object library: the sequence's objects.yaml (updated by ``--objects``), else
     ``--objects`` or the built-in classes."""
     from raptor.objects import builtin_classes, load_objects
@@ -194,13 +256,29 @@ def _classes(seq: Sequence | None, objects: Path | None) -> dict[str, ObjectClas
     return dict(load_objects(objects)) if objects else dict(builtin_classes())
 
 
-def _detector(job: ImageJob, seq: Sequence | None) -> tuple[Detector, str]:
+def _detector(job: ImageJob, seq: Sequence | None, *, has_init: bool
+              ) -> tuple[Detector | None, str]:
     """The loop's detector (:func:`~raptor.pipeline.detector_choice.choose_detector`); an
-    oracle standing in for the requested model is announced in a banner."""
+    oracle standing in for the requested model is announced in a banner. ``none``: no
+    detector (needs ``has_init``: objects that start from init boxes or init.csv); without
+    ``--detector``, a run with ``has_init`` goes on without the default model when it cannot
+    be loaded, and says so."""
+    from raptor.errors import RaptorError
     from raptor.pipeline.detector_choice import choose_detector, rendered_root
 
-    choice = choose_detector(job.detector, rendered_root(job.source,
-                                                         None if seq is None else seq.root))
+    spec = job.detector or "default"
+    if spec == "none":
+        if not has_init:
+            raise InputError("--detector none: nothing would start the objects; give "
+                             "--init-box or --select (or a sequence with init.csv)")
+        return None, "none (--detector none: the objects start from their init boxes)"
+    try:
+        choice = choose_detector(spec, rendered_root(job.source,
+                                                     None if seq is None else seq.root))
+    except RaptorError as exc:
+        if job.detector is not None or not has_init:
+            raise
+        return None, f"none (the default detector cannot be loaded: {exc})"
     if choice.fallback is not None:
         banner = "!" * 78
         print(f"{banner}\n!! {choice.fallback}:\n!! FALLING BACK TO THE ORACLE DETECTOR "

@@ -40,6 +40,15 @@ from raptor.io.columns import (
     PoseKind,
 )
 from raptor.io.formatting import format_float, format_timestamp, quote_field
+from raptor.io.init_boxes import (
+    INIT_BOX_COLUMNS,
+    InitBox,
+    box_from_corners,
+    init_boxes_from_option,
+    parse_init_box,
+    read_init_boxes,
+    resolve_init_boxes,
+)
 from raptor.io.readers import read_boxes, read_frames, read_gt_boxes, read_poses
 from raptor.io.sequence import IMAGE_EXTENSIONS, Sequence, load_sequence, write_sequence
 from raptor.io.tables import BoxTable, FrameTable, GtBoxTable, PoseTable
@@ -52,6 +61,7 @@ __all__ = [
     "GT_BOXES_COLUMNS",
     "GT_COLUMNS",
     "IMAGE_EXTENSIONS",
+    "INIT_BOX_COLUMNS",
     "INIT_COLUMNS",
     "POSES_COLUMNS",
     "POSE_STATUSES",
@@ -61,20 +71,26 @@ __all__ = [
     "BoxTable",
     "FrameTable",
     "GtBoxTable",
+    "InitBox",
     "PathLike",
     "PoseKind",
     "PoseTable",
     "Sequence",
     "TumTrajectory",
+    "box_from_corners",
     "format_float",
     "format_timestamp",
+    "init_boxes_from_option",
     "load_sequence",
+    "parse_init_box",
     "quote_field",
     "read_boxes",
     "read_frames",
     "read_gt_boxes",
+    "read_init_boxes",
     "read_poses",
     "read_tum",
+    "resolve_init_boxes",
     "write_boxes",
     "write_frames",
     "write_gt_boxes",

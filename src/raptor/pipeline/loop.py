@@ -19,7 +19,9 @@ Per frame, for every live track:
    *measured* box is fully in view (:func:`~raptor.pipeline.track.measured_box_in_view`).
 
 **Detection** runs when a track is in detection mode, when there is no live track, and every
-``redetect_period_s`` (drift correction and new objects). Detections pass the detection checks
+``redetect_period_s`` (drift correction and new objects); never when the detector cannot report
+any class of interest (:func:`~raptor.frontend.detect.detector_classes`), and a track of a class
+it cannot report does not call for it. Detections pass the detection checks
 (:func:`raptor.frontend.detect.checks.check_detections`), are restricted to the classes of
 interest and associated to the live tracks of their class
 (:func:`~raptor.pipeline.associate.associate`): an optimal assignment
@@ -41,6 +43,17 @@ re-acquired.
 **Protocol mode** (NOCS / 6-PACK): objects start from init.csv rows (their pose; the tracker is
 started on the pose's projected box), detection is disabled, and a lost track keeps following its
 tracker (it is never dropped).
+
+**Init boxes** (:class:`~raptor.io.InitBox`, ``raptor track --init-box``): in its frame, an init
+box starts its object without a detector: the tracker is started on the box and the filter from
+the box and the class's size (:meth:`PoseUKF.from_box`, Sec. 3.1); the box is that frame's
+measurement (source ``init_box``, outcome ``initialised``). Such an object is then tracked as any
+other; detections of its class (when the detector knows the class) are associated with it and
+correct its tracker, and nothing drops it because the detector does not see it. Its tracker is
+kept when the object is dropped: while lost, the tracker keeps searching on its own, and its first
+confident box fully in view re-acquires the object (filter re-started from that box, outcome
+``reinitialised``, event ``reacquired`` with reason ``tracker``); a detection of its class
+re-acquires it as well.
 """
 
 from __future__ import annotations
@@ -49,18 +62,16 @@ import math
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from enum import StrEnum
-from typing import Protocol
 
 import numpy as np
 
 from raptor.camera import Camera
 from raptor.errors import InputError
 from raptor.filter import GateResult, GateStatus
-from raptor.frontend.detect import Detection, Detector
+from raptor.frontend.detect import Detection, Detector, detector_classes
 from raptor.frontend.detect.checks import check_detections
 from raptor.frontend.track import BoxTracker, TrackPrior, make_tracker
-from raptor.io import BoxTable, PoseTable
+from raptor.io import InitBox, PoseTable
 from raptor.objects import ObjectClass
 from raptor.pipeline.associate import (
     AssocTrack,
@@ -74,171 +85,29 @@ from raptor.pipeline.associate import (
 from raptor.pipeline.backend import FrameRecord
 from raptor.pipeline.config import LoopConfig
 from raptor.pipeline.ego import CameraPose, load_ego_trajectory
-from raptor.pipeline.sources import Frame, FrameSource, SkippedFrame
-from raptor.pipeline.timing import StageStats, StageTimer
+from raptor.pipeline.loop_results import (
+    LoopFrameResult,
+    LoopMeasurement,
+    LoopResult,
+    LoopSink,
+    LoopSummary,
+    Mode,
+    RunLog,
+    Source,
+    TrackEvent,
+)
+from raptor.pipeline.sources import Frame, FrameSource
+from raptor.pipeline.timing import StageTimer
 from raptor.pipeline.track import (
     FilterSetup,
-    ObjectEstimate,
     ObjectTrack,
     Outcome,
     Status,
-    pose_table,
+    measured_box_in_view,
 )
 
-
-class Source(StrEnum):
-    """Where a measurement came from (boxes.csv ``source`` column)."""
-
-    DETECTOR = "detector"  #: a detection: the tracker was (re-)started on it
-    TRACKER = "tracker"  #: the tracker's box on a running track
-    RECORDED = "recorded"  #: a recorded box (boxes mode), drawn on an overlay
-
-
-class Mode(StrEnum):
-    """What a live track's front-end is doing."""
-
-    TRACK = "track"  #: the tracker follows the object
-    DETECT = "detect"  #: the tracker failed; waiting for a detection
-
-
-# -------------------------------------------------------------------------------- results
-
-
-@dataclass(frozen=True, eq=False)
-class LoopMeasurement:
-    """A box the loop gave the filter of one object in one frame (a boxes.csv row).
-
-    Attributes:
-        object_id, class_name: the object.
-        box: (5,) angled box ``[cx, cy, w, h, angle]`` (px, rad).
-        score: the tracker's score (detector-initialised boxes: the detection's confidence).
-        source: see :class:`Source`.
-        outcome: what the filter did with it (an :class:`~raptor.pipeline.track.Outcome`).
-        updated: the box updated (or started) the filter.
-    """
-
-    object_id: int
-    class_name: str
-    box: np.ndarray
-    score: float
-    source: Source
-    outcome: Outcome
-    updated: bool
-
-
-@dataclass(frozen=True)
-class TrackEvent:
-    """Something that happened to a track: ``kind`` is ``started``, ``reacquired``,
-    ``detect_mode`` (tracker failed: ``reason``), ``recovered``, ``retracked`` (tracker re-started
-    on a detection), ``softened`` / ``reinitialised`` (filter softened / restarted) or
-    ``dropped`` (lost)."""
-
-    frame: int
-    object_id: int
-    kind: str
-    reason: str = ""
-
-
-@dataclass(frozen=True, eq=False)
-class LoopFrameResult:
-    """The outcome of one frame.
-
-    Attributes:
-        frame, timestamp: the frame.
-        record: the per-object estimates (a :class:`FrameRecord`, as the back-end gives).
-        measurements: the boxes given to the filters this frame.
-        detections: the detections that passed the checks and the class filter (empty when
-            detection did not run).
-        detected: detection ran this frame.
-        predicted: object_id -> ``(z_hat (5,), S (5, 5))`` predicted box of each live track
-            (before this frame's update).
-        events: track events of this frame.
-        times: stage -> seconds spent in this frame (``detect``, ``track``, ``filter``).
-    """
-
-    frame: int
-    timestamp: float
-    record: FrameRecord
-    measurements: tuple[LoopMeasurement, ...]
-    detections: tuple[Detection, ...]
-    detected: bool
-    predicted: Mapping[int, tuple[np.ndarray, np.ndarray]]
-    events: tuple[TrackEvent, ...]
-    times: Mapping[str, float]
-
-
-@dataclass(frozen=True)
-class LoopSummary:
-    """Counts over a run: frames processed / skipped (unreadable), frames with detection,
-    objects started, rows by status, measurements by source, events by kind."""
-
-    frames: int
-    skipped: int
-    detect_frames: int
-    objects: int
-    rows_tracking: int
-    rows_predicted: int
-    rows_lost: int
-    measurements_tracker: int
-    measurements_detector: int
-    events: Mapping[str, int]
-
-    def text(self) -> str:
-        """A few human-readable lines."""
-        ev = ", ".join(f"{k} {v}" for k, v in sorted(self.events.items())) or "none"
-        return "\n".join([
-            f"frames: {self.frames} ({self.skipped} unreadable skipped), detection ran on "
-            f"{self.detect_frames}; objects: {self.objects}",
-            f"rows: {self.rows_tracking} tracking, {self.rows_predicted} predicted, "
-            f"{self.rows_lost} lost",
-            f"boxes used: {self.measurements_tracker} from the tracker, "
-            f"{self.measurements_detector} from the detector",
-            f"events: {ev}",
-        ])
-
-
-@dataclass(frozen=True, eq=False)
-class LoopResult:
-    """Everything :meth:`ImageLoop.run` produced.
-
-    Attributes:
-        poses: one row per frame per started object (status, std columns; lost rows NaN).
-        boxes: every measurement used, as a :class:`BoxTable`.
-        box_source, box_outcome: (k,) each measurement's source and filter outcome.
-        summary: counts.
-        timing: per-stage timing (``io``, ``detect``, ``track``, ``filter``, ``overlay``, and
-            ``frame`` for whole frames; ``frame_detect`` / ``frame_track`` split frames with and
-            without detection).
-        skipped: unreadable frames the source skipped.
-        wall_s: wall time of the run.
-    """
-
-    poses: PoseTable
-    boxes: BoxTable
-    box_source: np.ndarray
-    box_outcome: np.ndarray
-    summary: LoopSummary
-    timing: tuple[StageStats, ...]
-    skipped: tuple[SkippedFrame, ...]
-    wall_s: float
-
-    @property
-    def frame_rate(self) -> float:
-        """Frames per second over the run (wall time)."""
-        return self.summary.frames / self.wall_s if self.wall_s > 0 else float("nan")
-
-
-class LoopSink(Protocol):
-    """Something that receives every frame's result (poses.csv, boxes.csv, an overlay video).
-
-    ``stage`` names the timing stage its work counts under (``io`` or ``overlay``).
-    """
-
-    stage: str
-
-    def write(self, frame: Frame, result: LoopFrameResult) -> None: ...
-
-    def close(self) -> None: ...
+__all__ = ["ImageLoop", "LoopFrameResult", "LoopMeasurement", "LoopResult", "LoopSink",
+           "LoopSummary", "Mode", "Source", "TrackEvent", "TrackerFactory"]
 
 
 # -------------------------------------------------------------------------------- the loop
@@ -292,6 +161,9 @@ class ImageLoop:
             config.tracker_config)``).
         init: init.csv rows (used in protocol mode; also without protocol mode, to start those
             objects from their poses).
+        init_boxes: first boxes of objects (see the module docstring); their ``object_id`` and
+            ``class_name`` must be set (:func:`raptor.io.resolve_init_boxes`). More can be added
+            before their frame with :meth:`add_init_boxes`.
     """
 
     def __init__(
@@ -302,6 +174,7 @@ class ImageLoop:
         detector: Detector | None = None,
         tracker_factory: TrackerFactory | None = None,
         init: PoseTable | None = None,
+        init_boxes: Sequence[InitBox] = (),
     ) -> None:
         self.camera = camera
         self.classes = dict(classes)
@@ -311,6 +184,10 @@ class ImageLoop:
         if config.protocol and init is None:
             raise InputError("protocol mode starts from init.csv, which is missing")
         self._interest = _classes_of_interest(config, self.classes)
+        detectable = None if detector is None else detector_classes(detector)
+        self._blind = frozenset(
+            self._interest if detector is None or config.protocol
+            else () if detectable is None else self._interest - detectable)
         self._init = init
         self._init_done: set[int] = set()
         backend = config.backend
@@ -322,9 +199,49 @@ class ImageLoop:
         self._next_id = 0
         if init is not None:
             self._next_id = int(np.max(init.object_id)) + 1 if len(init.object_id) else 0
+        self._init_boxes: list[InitBox] = []
+        self._keep_tracker: set[int] = set()  # objects whose tracker outlives a drop
+        self.add_init_boxes(init_boxes)
         self._last_detect_t = -math.inf
         self._last_frame: int | None = None
         self.timer = StageTimer()
+
+    def add_init_boxes(self, boxes: Iterable[InitBox]) -> None:
+        """Start these objects from their boxes when their frames come (a box whose frame has
+        passed starts on the next frame).
+
+        Raises:
+            InputError: a box without an object_id or class, of a class not in the object
+                library or not of interest, or whose object_id is taken (init.csv, an earlier
+                box or a started object).
+        """
+        taken = {int(i) for i in self._init.object_id} if self._init is not None else set()
+        taken |= {int(b.object_id) for b in self._init_boxes if b.object_id is not None}
+        taken |= set(self._tracks)
+        for b in boxes:
+            if b.object_id is None or b.class_name is None:
+                raise b.fail("an init box needs an object_id and a class "
+                             "(raptor.io.resolve_init_boxes)")
+            if b.class_name not in self.classes:
+                raise b.fail(f"unknown class {b.class_name!r} (objects.yaml defines: "
+                             f"{', '.join(sorted(self.classes))})")
+            if b.class_name not in self._interest:
+                raise b.fail(f"class {b.class_name!r} is not among the classes of interest "
+                             f"({', '.join(sorted(self._interest))})")
+            if b.object_id in taken:
+                raise b.fail(f"object_id {b.object_id} is already used (init.csv or another "
+                             "init box)")
+            taken.add(b.object_id)
+            self._init_boxes.append(b)
+            self._next_id = max(self._next_id, b.object_id + 1)
+
+    @property
+    def undetectable_classes(self) -> tuple[str, ...]:
+        """The classes of interest the detector cannot report (all of them without a detector;
+        none when the detector does not say which classes it reports): objects of these classes
+        start only from init boxes or init.csv, and no detection re-acquires them (the tracker
+        of an init-box object does)."""
+        return tuple(sorted(self._blind))
 
     @property
     def tracks(self) -> dict[int, str]:
@@ -347,7 +264,7 @@ class ImageLoop:
         clock = time.perf_counter
         t0 = clock()
         self._cam_now = self.setup.camera_pose(work.t)
-        started_now = self._start_from_init(work)
+        started_now = self._start_from_init(work) | self._start_from_boxes(work)
         self._drop_stale(work)
         self._predict(work)
         work.times["filter"] += clock() - t0
@@ -394,6 +311,37 @@ class ImageLoop:
             started.add(oid)
         return started
 
+    def _start_from_boxes(self, work: _FrameWork) -> set[int]:
+        """Start the objects whose init box's frame has come: tracker on the box, filter from
+        the box (the single-box initialisation). Returns their ids."""
+        started: set[int] = set()
+        due = [b for b in self._init_boxes if b.frame <= work.index]
+        if not due:
+            return started
+        self._init_boxes = [b for b in self._init_boxes if b.frame > work.index]
+        clock = time.perf_counter
+        for b in due:
+            assert b.object_id is not None and b.class_name is not None
+            oid, obj, box = b.object_id, self.classes[b.class_name], b.angled
+            t1 = clock()
+            tracker = self._make_tracker()
+            tracker.init(work.frame.image, box)
+            t2 = clock()
+            try:
+                tr = ObjectTrack.from_box(oid, obj, self.setup, box, work.t, self._cam_now)
+            except ValueError as exc:
+                raise b.fail(f"cannot start the filter from this box: {exc}") from None
+            work.times["track"] += t2 - t1
+            work.times["filter"] += clock() - t2
+            self._tracks[oid], self._front[oid] = tr, _FrontEnd(tracker, Mode.TRACK, box)
+            self._keep_tracker.add(oid)
+            work.meas[oid] = LoopMeasurement(oid, obj.name, box, 1.0, Source.INIT_BOX,
+                                             Outcome.INITIALISED, True)
+            work.status[oid] = Status.TRACKING
+            work.event(oid, "started", f"init box ({b.where})")
+            started.add(oid)
+        return started
+
     def _drop_stale(self, work: _FrameWork) -> None:
         """Drop tracks with no accepted box for ``lost_after_s`` (never in protocol mode)."""
         lost_after = self.config.backend.lost_after_s
@@ -401,7 +349,9 @@ class ImageLoop:
             if tr.ukf is None or self.config.protocol or work.t - tr.t_accepted <= lost_after:
                 continue
             tr.drop()
-            self._front[oid] = _FrontEnd(None)
+            front = self._front[oid]
+            self._front[oid] = (_FrontEnd(front.tracker, Mode.DETECT, front.last_box)
+                                if oid in self._keep_tracker else _FrontEnd(None))
             work.event(oid, "dropped", f"no accepted box for {work.t - tr.t_accepted:.2f} s")
 
     def _predict(self, work: _FrameWork) -> None:
@@ -422,7 +372,10 @@ class ImageLoop:
                 work.status[oid] = Status.TRACKING
                 continue
             front = self._front[oid]
-            if tr.ukf is None or front.tracker is None:
+            if front.tracker is None:
+                continue
+            if tr.ukf is None:
+                self._track_lost(work, oid)
                 continue
             z_hat, S = work.predicted[oid]
             t1 = clock()
@@ -439,6 +392,35 @@ class ImageLoop:
                                              Source.TRACKER, Outcome.of(g), bool(g.updated))
             front.last_box = box
             self._after_tracker_box(work, oid, g)
+
+    def _track_lost(self, work: _FrameWork, oid: int) -> None:
+        """A lost object that kept its tracker (an init-box object): the tracker searches on
+        its own, and a confident box fully in view re-acquires the object (its filter
+        re-starts from the box)."""
+        tr, front = self._tracks[oid], self._front[oid]
+        assert front.tracker is not None
+        t1 = time.perf_counter()
+        res = front.tracker.update(work.frame.image, None)
+        t2 = time.perf_counter()
+        work.times["track"] += t2 - t1
+        box = np.asarray(res.box, float)
+        gate = self.setup.config.ukf.gate
+        if not (res.score >= self.config.tracker_min_score and np.all(np.isfinite(box))
+                and box[2] > 1 and box[3] > 1
+                and measured_box_in_view(box, np.asarray(tr.obj.noise.meas_std, float),
+                                         self.camera, gate.edge_z, gate.edge_margin_px)):
+            return
+        try:
+            tr.restart_from_box(box, work.t, self._cam_now)
+        except ValueError:
+            return
+        tr.rejections = 0
+        work.times["filter"] += time.perf_counter() - t2
+        front.mode, front.last_box = Mode.TRACK, box
+        work.meas[oid] = LoopMeasurement(oid, tr.obj.name, box, float(res.score),
+                                         Source.TRACKER, Outcome.REINITIALISED, True)
+        work.status[oid] = Status.TRACKING
+        work.event(oid, "reacquired", "tracker")
 
     def _after_tracker_box(self, work: _FrameWork, oid: int, g: GateResult) -> None:
         """Confirm the track on an updated box; a rejected one sends it to detection mode
@@ -465,15 +447,20 @@ class ImageLoop:
     # ------------------------------------------------------------------ detection
     def _detect(self, work: _FrameWork) -> tuple[list[Detection], bool]:
         """Run the detector when a track needs it, when nothing is tracked, or periodically,
-        and use its detections: ``(detections, detected)``."""
+        and use its detections: ``(detections, detected)``. Never when the detector cannot
+        report any class of interest; a track in detection mode whose class it cannot report
+        does not call for it."""
         cfg = self.config
+        if self.detector is None or cfg.protocol or not self._interest - self._blind:
+            return [], False
         live = [oid for oid, tr in self._tracks.items() if tr.ukf is not None]
         need = (
-            any(self._front[oid].mode == Mode.DETECT for oid in live)
+            any(self._front[oid].mode == Mode.DETECT and self._tracks[oid].obj.name
+                not in self._blind for oid in live)
             or not live
             or work.t - self._last_detect_t >= cfg.redetect_period_s
         )
-        if not need or self.detector is None or cfg.protocol:
+        if not need:
             return [], False
         self._last_detect_t = work.t
         t1 = time.perf_counter()
@@ -640,7 +627,7 @@ class ImageLoop:
         ``stage = "overlay"``) and ``frame`` (all of a frame; ``frame_detect`` / ``frame_track``
         for frames with / without detection).
         """
-        acc = _RunLog()
+        acc = RunLog()
         start = time.perf_counter()
         frames: Iterable[Frame] = source if progress is None else progress(source)
         try:
@@ -653,7 +640,7 @@ class ImageLoop:
                           time.perf_counter() - start)
 
     def _run_frames(self, it: Iterator[Frame], sinks: Sequence[LoopSink],
-                    on_frame: Callable[[LoopFrameResult], None] | None, acc: _RunLog) -> None:
+                    on_frame: Callable[[LoopFrameResult], None] | None, acc: RunLog) -> None:
         timer, clock = self.timer, time.perf_counter
         while True:
             t0 = clock()
@@ -674,54 +661,6 @@ class ImageLoop:
             timer.add("frame_detect" if res.detected else "frame_track", total)
             acc.add(res)
 
-
-@dataclass
-class _RunLog:
-    """Everything a run produced so far (internal)."""
-
-    frames: int = 0
-    detect_frames: int = 0
-    estimates: list[ObjectEstimate] = field(default_factory=list)
-    rows: list[tuple[int, float, LoopMeasurement]] = field(default_factory=list)
-    events: dict[str, int] = field(default_factory=dict)
-
-    def add(self, res: LoopFrameResult) -> None:
-        self.frames += 1
-        self.detect_frames += int(res.detected)
-        self.estimates.extend(res.record.estimates)
-        self.rows.extend((res.frame, res.timestamp, m) for m in res.measurements)
-        for ev in res.events:
-            self.events[ev.kind] = self.events.get(ev.kind, 0) + 1
-
-    def result(self, objects: int, skipped: tuple[SkippedFrame, ...],
-               timing: tuple[StageStats, ...], wall: float) -> LoopResult:
-        rows = self.rows
-        poses = pose_table(self.estimates)
-        boxes = BoxTable(
-            frame=np.array([r[0] for r in rows], dtype=np.int64),
-            timestamp=np.array([r[1] for r in rows], dtype=np.float64),
-            object_id=np.array([r[2].object_id for r in rows], dtype=np.int64),
-            class_name=np.array([r[2].class_name for r in rows], dtype=np.str_),
-            box=np.array([r[2].box for r in rows], dtype=np.float64).reshape(len(rows), 5),
-            score=np.array([r[2].score for r in rows], dtype=np.float64),
-        )
-        source_col = np.array([r[2].source for r in rows], dtype=np.str_)
-        st = poses.status if poses.status is not None else np.zeros(0, np.str_)
-        summary = LoopSummary(
-            frames=self.frames, skipped=len(skipped), detect_frames=self.detect_frames,
-            objects=objects,
-            rows_tracking=int(np.sum(st == Status.TRACKING)),
-            rows_predicted=int(np.sum(st == Status.PREDICTED)),
-            rows_lost=int(np.sum(st == Status.LOST)),
-            measurements_tracker=int(np.sum(source_col == Source.TRACKER)),
-            measurements_detector=int(np.sum(source_col == Source.DETECTOR)),
-            events=self.events,
-        )
-        return LoopResult(
-            poses=poses, boxes=boxes, box_source=source_col,
-            box_outcome=np.array([r[2].outcome for r in rows], dtype=np.str_),
-            summary=summary, timing=timing, skipped=skipped, wall_s=wall,
-        )
 
 
 def _registry_factory(config: LoopConfig) -> TrackerFactory:

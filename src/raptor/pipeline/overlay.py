@@ -82,7 +82,8 @@ class OverlayItem:
         size: (3,) extents of the class's bounding box along object x, y, z (m), or None.
         points_obj: optional (n, 3) class points to draw as dots.
         box: optional (5,) measured angled box ``[cx, cy, w, h, angle]`` (px, rad).
-        box_source: where the box came from (``"detector"`` / ``"tracker"``), or None.
+        box_source: where the box came from (``"detector"`` / ``"tracker"`` /
+            ``"init_box"``), or None.
         status: ``"tracking"``, ``"predicted"`` or ``"lost"``.
         position_cov: optional (3, 3) covariance of ``p_cam_obj`` (m^2).
         predicted_box: optional (5,) box predicted by the filter.

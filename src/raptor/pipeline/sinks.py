@@ -70,7 +70,8 @@ LOOP_BOX_COLUMNS: tuple[str, ...] = (
 
 class BoxCsvSink:
     """OUT/boxes.csv: every measurement the loop gave a filter, with its ``source`` (detector |
-    tracker) and ``outcome`` columns after the contract's; written and flushed per frame."""
+    tracker | init_box) and ``outcome`` columns after the contract's; written and flushed per
+    frame."""
 
     stage = "io"
 

@@ -36,6 +36,7 @@ __all__ = [
     "default_class_map",
     "default_model_path",
     "detections_to_arrays",
+    "detector_classes",
     "make_detector",
     "map_class_name",
     "register_detector",
@@ -177,6 +178,18 @@ def _default_map() -> dict[str, str]:
     if _DEFAULT_MAP is None:
         _DEFAULT_MAP = default_class_map()
     return _DEFAULT_MAP
+
+
+def detector_classes(detector: object) -> frozenset[str] | None:
+    """The raptor classes ``detector`` can report, when it says: its model's class names
+    (a ``names`` attribute) mapped through its ``config`` (:class:`DetectorConfig`) class map;
+    None when that is unknown (no names, ``keep_unmapped``, another kind of detector)."""
+    names = getattr(detector, "names", None)
+    config = getattr(detector, "config", None)
+    if names is None or not isinstance(config, DetectorConfig) or config.keep_unmapped:
+        return None
+    mapped = (map_class_name(str(n), config) for n in names)
+    return frozenset(n for n in mapped if n is not None)
 
 
 def detections_to_arrays(
