@@ -4,6 +4,10 @@ Run: ``.venv/bin/python benchmarks/bench_render.py [--frames N] [--width W --hei
 Prints a markdown table: per scenario, the time per frame of the renderer alone (colour pass,
 segmentation passes, visibility, gain) and of the whole sequence writer (plus PNG encoding and
 gt_boxes.csv), after one warm-up frame, best of ``--repeat`` runs.
+
+``--realistic``: instead, the whole sequence writer (``render_sequence``, scene building
+included) with the default options (PNG and JPEG) and with ``RenderConfig.realistic()``
+(``raptor simulate --render --realistic``), per scenario, best of ``--repeat`` runs.
 """
 
 from __future__ import annotations
@@ -43,7 +47,12 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--realistic", action="store_true",
+                    help="compare the default options with the --realistic preset")
     args = ap.parse_args()
+    if args.realistic:
+        _compare_realistic(args)
+        return
     rows = []
     for name, n_obj, aa in (("drone", 1, True), ("drone", 1, False), ("tabletop", 1, True),
                             ("tabletop", 3, True)):
@@ -70,6 +79,27 @@ def main() -> None:
     for label, r, sp, sj in rows:
         print(f"| {label} | {1e3 * r:.1f} | {1 / r:.1f} | {1e3 * sp:.1f} ({1 / sp:.1f}) "
               f"| {1e3 * sj:.1f} ({1 / sj:.1f}) |")
+
+
+def _compare_realistic(args: argparse.Namespace) -> None:
+    configs = {"default, png": RenderConfig(), "default, jpg": RenderConfig(image_format="jpg"),
+               "--realistic": RenderConfig.realistic()}
+    print(f"| scene ({args.width}x{args.height}, {args.frames} frames) | "
+          + " | ".join(f"{k}: ms/frame (frames/s)" for k in configs) + " |")
+    print("|---|" + "---|" * len(configs))
+    for name, n_obj in (("drone", 1), ("tabletop", 1), ("tabletop", 3)):
+        sc = make_scenario(SimConfig(scenario=name, seed=1, frames=args.frames,
+                                     width=args.width, height=args.height, n_objects=n_obj))
+        cells = []
+        for cfg in configs.values():
+            best = float("inf")
+            with tempfile.TemporaryDirectory() as tmp:
+                for _ in range(args.repeat):
+                    t0 = time.perf_counter()
+                    render_sequence(sc, Path(tmp) / "seq", cfg)
+                    best = min(best, (time.perf_counter() - t0) / args.frames)
+            cells.append(f"{1e3 * best:.1f} ({1 / best:.1f})")
+        print(f"| {name}, {n_obj} object(s) | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

@@ -5,7 +5,8 @@ Usage: ``PYOPENGL_PLATFORM=egl .venv/bin/python scripts/make_sim_samples.py [--o
 Renders a drone flight and a three-object tabletop scene, picks a drone frame where the target is
 partly hidden and a tabletop frame with every object in view, and draws the ground truth: blue the
 axis-aligned box of the visible silhouette, green its min-area box, red the min-area box of the
-projected class points. Images are downscaled to 320 x 240.
+projected class points. Images are downscaled to 320 x 240. The same scenes are rendered again
+with ``RenderConfig.realistic()`` (``--realistic``) into render_*_realistic.png.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from raptor.sim.render import RenderConfig, write_rendered_sequence
 
 
 def _draw(seq: Path, frame: int) -> np.ndarray:
-    img = cv2.imread(str(seq / "images" / f"{frame:06d}.png"))
+    img = cv2.imread(str(next((seq / "images").glob(f"{frame:06d}.*"))))
     gt = read_gt_boxes(seq / "gt_boxes.csv")
     for k in np.flatnonzero(gt.frame == frame):
         x0, y0, x1, y1 = (int(v) for v in gt.aabb[k])
@@ -41,25 +42,29 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("docs/img"))
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    for suffix, config in (("", RenderConfig()), ("_realistic", RenderConfig.realistic())):
+        _samples(args.out, suffix, config)
+    print(f"wrote {args.out}/render_{{drone,tabletop}}{{,_realistic}}.png")
+
+
+def _samples(out: Path, suffix: str, config: RenderConfig) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         drone = Path(tmp) / "drone"
-        write_rendered_sequence(SimConfig(scenario="drone", seed=0, frames=300), drone,
-                                RenderConfig())
+        write_rendered_sequence(SimConfig(scenario="drone", seed=0, frames=300), drone, config)
         gt = read_gt_boxes(drone / "gt_boxes.csv")
         partly = np.flatnonzero((gt.visible > 0.4) & (gt.visible < 0.85))
         frame = int(gt.frame[partly[0]] if len(partly) else gt.frame[len(gt.frame) // 2])
-        cv2.imwrite(str(args.out / "render_drone.png"), _draw(drone, frame),
+        cv2.imwrite(str(out / f"render_drone{suffix}.png"), _draw(drone, frame),
                     [cv2.IMWRITE_PNG_COMPRESSION, 9])
         table = Path(tmp) / "tabletop"
         write_rendered_sequence(SimConfig(scenario="tabletop", seed=1, frames=60, n_objects=3),
-                                table, RenderConfig())
+                                table, config)
         gt = read_gt_boxes(table / "gt_boxes.csv")
         full = [f for f in np.unique(gt.frame)
                 if np.sum((gt.frame == f) & (gt.visible > 0.99)) == 3]
         frame = int(full[len(full) // 2] if full else gt.frame[0])
-        cv2.imwrite(str(args.out / "render_tabletop.png"), _draw(table, frame),
+        cv2.imwrite(str(out / f"render_tabletop{suffix}.png"), _draw(table, frame),
                     [cv2.IMWRITE_PNG_COMPRESSION, 9])
-    print(f"wrote {args.out / 'render_drone.png'} and {args.out / 'render_tabletop.png'}")
 
 
 if __name__ == "__main__":

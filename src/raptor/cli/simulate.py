@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -19,6 +20,7 @@ from raptor.errors import InputError
 
 if TYPE_CHECKING:
     from raptor.sim import SimConfig, SimSummary
+    from raptor.sim.render import RenderConfig
 
 
 def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
@@ -112,28 +114,94 @@ def add_render_arguments(parser: argparse.ArgumentParser) -> None:
                    help="--dataset: number of images (default 1000)")
     g.add_argument("--boxes", action="store_true",
                    help="with --render: also write boxes.csv (ground truth plus the box noise)")
-    g.add_argument("--motion-blur", type=int, default=0, metavar="N",
-                   help="average N sub-frames per image (default 0: off)")
-    g.add_argument("--sensor-noise", type=float, default=0.0, metavar="DN",
-                   help="Gaussian sensor noise std in 8-bit levels, plus shot noise (default 0)")
+    g.add_argument("--motion-blur", type=int, default=None, metavar="N",
+                   help="average N sub-frames per image (default 0: off; --realistic 3)")
+    g.add_argument("--sensor-noise", type=float, default=None, metavar="DN",
+                   help="Gaussian sensor noise std in 8-bit levels, plus shot noise "
+                        "(default 0; --realistic 3)")
     g.add_argument("--masks", action="store_true",
                    help="with --render: write masks/<frame>_<object_id>.png")
-    g.add_argument("--image-format", choices=("png", "jpg"), default="png",
-                   help="with --render: image files, lossless png (default) or faster jpg")
+    g.add_argument("--image-format", choices=("png", "jpg"), default=None,
+                   help="with --render: image files, lossless png (default) or faster jpg "
+                        "(--realistic: jpg)")
+    g.add_argument("--jpeg-quality", type=int, default=None, metavar="Q",
+                   help="JPEG quality 1-100 (implies --image-format jpg; default 95, "
+                        "--realistic 80)")
+    add_realism_arguments(g)
+
+
+def add_realism_arguments(g: argparse._ArgumentGroup) -> None:
+    """``--realistic`` and the appearance options it turns on (docs/SIMULATION.md)."""
+    g.add_argument("--realistic", action="store_true",
+                   help="photographic backgrounds (scikit-image's photos) and 8 distractors, "
+                        "motion blur 3, lens blur 0.6 px, sensor noise 3 DN, lighting changes "
+                        "0.3, JPEG quality 80; each option given explicitly overrides it")
+    g.add_argument("--backgrounds", default=None, metavar="DIR",
+                   help="photos on the walls, floor and clutter: 'skimage' (the photos "
+                        "scikit-image ships) or a folder of your images (.png, .jpg, ...)")
+    g.add_argument("--distractors", type=int, default=None, metavar="N",
+                   help="N photo-textured panels, crates, boxes and sheets near and behind "
+                        "the target (default 0; --realistic 8)")
+    g.add_argument("--lighting-change", type=float, default=None, metavar="S",
+                   help="lighting changes of strength S in [0, 1]: brightness drift of "
+                        "+-S, exposure jumps, a moving light gradient (default: a +-0.2 drift "
+                        "only; --realistic 0.3)")
+    g.add_argument("--lens-blur", type=float, default=None, metavar="PX",
+                   help="Gaussian lens blur sigma in pixels (default 0; --realistic 0.6)")
+
+
+def render_config_from_args(args: argparse.Namespace) -> RenderConfig:
+    """The :class:`~raptor.sim.render.RenderConfig` of the rendering options (``--realistic``
+    first, then every option given explicitly)."""
+    from raptor.sim.photos import SKIMAGE, load_photos
+    from raptor.sim.render import RenderConfig
+    from raptor.sim.scene import SceneConfig
+
+    changes: dict[str, object] = {"masks": args.masks}
+    for name in ("motion_blur", "sensor_noise", "image_format", "jpeg_quality", "lens_blur",
+                 "lighting_change", "distractors"):
+        if getattr(args, name) is not None:
+            changes[name] = getattr(args, name)
+    if args.backgrounds is not None:
+        changes["photos"] = args.backgrounds
+    if args.jpeg_quality is not None:
+        if args.image_format == "png":
+            raise InputError("--jpeg-quality needs --image-format jpg (or no --image-format)")
+        changes["image_format"] = "jpg"
+    try:
+        if args.realistic:
+            config = RenderConfig.realistic(**changes)
+        else:
+            scene = {k: changes.pop(k) for k in ("photos", "distractors") if k in changes}
+            config = RenderConfig(scene=SceneConfig(**scene), **changes)  # type: ignore[arg-type]
+    except ValueError as exc:  # name the option, not the config field
+        msg = str(exc)
+        for name in ("motion_blur", "sensor_noise", "jpeg_quality", "lens_blur",
+                     "lighting_change", "distractors"):
+            msg = msg.replace(name, "--" + name.replace("_", "-"))
+        raise InputError(msg) from exc
+    if config.scene.photos is not None or config.scene.distractors > 0:
+        # fail before anything is written: a bad folder, no scikit-image
+        load_photos(config.scene.photos or SKIMAGE)
+    return config
 
 
 def run_render(args: argparse.Namespace) -> int:
     """``--render``: a rendered sequence, or with ``--dataset yolo`` a detector dataset."""
     from raptor.cli._common import progress, quiet
-    from raptor.sim.render import RenderConfig
 
     shown = not quiet(args)
+    config = render_config_from_args(args)
 
     if args.dataset == "yolo":
-        from raptor.sim.dataset import write_yolo_dataset
+        from raptor.sim.dataset import DatasetConfig, write_yolo_dataset
 
+        dcfg = DatasetConfig()
+        dcfg = replace(dcfg, scene=replace(dcfg.scene, photos=config.scene.photos,
+                                           distractors=config.scene.distractors))
         ds = write_yolo_dataset(
             args.out, args.count, seed=args.seed, width=args.width, height=args.height,
+            config=dcfg,
             progress=lambda items, n: progress(items, n, "rendering", min_total=20,
                                                enabled=shown, unit="image"),
         )
@@ -143,11 +211,6 @@ def run_render(args: argparse.Namespace) -> int:
         return 0
     from raptor.sim.render import write_rendered_sequence
 
-    try:
-        config = RenderConfig(motion_blur=args.motion_blur, sensor_noise=args.sensor_noise,
-                              masks=args.masks, image_format=args.image_format)
-    except ValueError as exc:
-        raise InputError(str(exc)) from exc
     summary = write_rendered_sequence(
         sim_config_from_args(args), args.out, config, boxes=args.boxes,
         progress=lambda items, n: progress(items, n, "rendering", min_total=20, enabled=shown),

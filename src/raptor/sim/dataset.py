@@ -195,6 +195,8 @@ def _random_scene(rng: np.random.Generator, config: DatasetConfig, width: int, h
         texture_size=config.scene.texture_size,
         light_variation=config.scene.light_variation,
         subdivisions=config.scene.subdivisions,
+        photos=config.scene.photos,
+        distractors=config.scene.distractors,
     )
     static = build_scene(scenario, scene_cfg, seed=scene_seed)
     meshes = [class_mesh(scenario.classes[o.class_name], seed=scene_seed + o.object_id)

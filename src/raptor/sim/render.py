@@ -14,7 +14,7 @@ import shutil
 from collections import deque
 from collections.abc import Callable, Iterable
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,7 @@ import numpy as np
 from raptor.geometry import canonical_box, matrix_from_quat, min_area_rect
 from raptor.io import GT_BOXES_COLUMNS as GT_BOX_COLUMNS
 from raptor.io import read_gt_boxes
+from raptor.sim.appearance import apply_camera, lighting_changes
 from raptor.sim.meshes import ColoredMesh, class_mesh
 from raptor.sim.renderer import FrameRenderer, RenderBackendError, RenderedFrame
 from raptor.sim.scene import SceneConfig, build_scene
@@ -31,6 +32,7 @@ from raptor.sim.scene import SceneConfig, build_scene
 __all__ = [
     "GT_BOX_COLUMNS",
     "HALF_PIXEL",
+    "REALISTIC",
     "FrameRenderer",
     "RenderBackendError",
     "RenderConfig",
@@ -66,7 +68,15 @@ class RenderConfig:
             several times faster to write, for long sequences and detector datasets).
         jpeg_quality: JPEG quality 0..100 when ``image_format == "jpg"``.
         antialias: 4x multisampled colour pass (smoother edges, slower on a CPU rasteriser).
-        scene: the static scene options.
+        lens_blur: Gaussian blur of the image, sigma in pixels (optical softness; 0: none).
+        lighting_change: strength S of the lighting changes (:mod:`raptor.sim.appearance`): the
+            scene's brightness drift gets amplitude S (instead of ``scene.light_variation``) and
+            exposure jumps and a moving light gradient of strength S are added; None: the
+            drift of ``scene.light_variation`` only.
+        scene: the static scene options (photographic backgrounds and distractors:
+            ``scene.photos``, ``scene.distractors``).
+
+    :meth:`realistic` gives the ``--realistic`` preset.
     """
 
     motion_blur: int = 0
@@ -77,6 +87,8 @@ class RenderConfig:
     image_format: str = "png"
     jpeg_quality: int = 95
     antialias: bool = True
+    lens_blur: float = 0.0
+    lighting_change: float | None = None
     scene: SceneConfig = field(default_factory=SceneConfig)
 
     def __post_init__(self) -> None:
@@ -88,6 +100,44 @@ class RenderConfig:
             raise ValueError(f"sensor_noise must be >= 0, got {self.sensor_noise}")
         if self.image_format not in ("png", "jpg"):
             raise ValueError(f"image_format must be 'png' or 'jpg', got {self.image_format!r}")
+        if not 1 <= self.jpeg_quality <= 100:
+            raise ValueError(f"jpeg_quality must be in 1..100, got {self.jpeg_quality}")
+        if not self.lens_blur >= 0.0:
+            raise ValueError(f"lens_blur must be >= 0, got {self.lens_blur}")
+        if self.lighting_change is not None and not 0.0 <= self.lighting_change <= 1.0:
+            raise ValueError(f"lighting_change must be in [0, 1], got {self.lighting_change}")
+        if self.scene.distractors < 0:
+            raise ValueError(f"distractors must be >= 0, got {self.scene.distractors}")
+
+    @staticmethod
+    def realistic(**changes: Any) -> RenderConfig:
+        """The ``--realistic`` preset: :data:`REALISTIC` (photo walls and floor from
+        scikit-image's photos, 8 distractors, motion blur, lens blur, sensor noise, lighting
+        changes, JPEG), with ``changes`` (RenderConfig fields; ``photos`` and ``distractors``
+        go to the scene) on top."""
+        values = {k: v for k, v in REALISTIC.items() if k not in ("photos", "distractors")}
+        scene_values = {k: REALISTIC[k] for k in ("photos", "distractors")}
+        for k in ("photos", "distractors"):
+            if k in changes:
+                scene_values[k] = changes.pop(k)
+        scene = changes.pop("scene", SceneConfig())
+        values.update(changes)
+        return RenderConfig(scene=replace(scene, **scene_values), **values)
+
+
+#: The ``--realistic`` preset (:meth:`RenderConfig.realistic`): photographic backgrounds and
+#: distractors, 3 motion-blur sub-frames, lens blur sigma 0.6 px, sensor noise 3 DN, lighting
+#: changes of strength 0.3, JPEG quality 80.
+REALISTIC: dict[str, Any] = {
+    "photos": "skimage",
+    "distractors": 8,
+    "motion_blur": 3,
+    "lens_blur": 0.6,
+    "sensor_noise": 3.0,
+    "lighting_change": 0.3,
+    "image_format": "jpg",
+    "jpeg_quality": 80,
+}
 
 
 @dataclass(frozen=True)
@@ -221,7 +271,14 @@ def render_sequence(
     """
     out = Path(out)
     img_dir, mask_dir = _fresh_output_dirs(out, config.masks)
-    static = build_scene(scenario, config.scene, seed=int(scenario.seed))
+    seed = int(scenario.seed)
+    scene_cfg = config.scene
+    lighting = None
+    if config.lighting_change is not None:
+        scene_cfg = replace(scene_cfg, light_variation=config.lighting_change)
+        lighting = lighting_changes(scenario.timestamps, config.lighting_change, seed)
+    camera_fx = lighting is not None or config.lens_blur > 0
+    static = build_scene(scenario, scene_cfg, seed=seed)
     meshes = [
         class_mesh(scenario.classes[o.class_name], seed=int(scenario.seed) * 31 + o.object_id)
         for o in scenario.objects
@@ -244,9 +301,12 @@ def render_sequence(
             fr = renderer.render(
                 T_wc[f], T_wo[f],
                 blur_poses=_blur_poses(scenario, f, config.motion_blur, config.shutter),
-                gain=static.gains[f], noise_std=config.sensor_noise, rng=rng,
+                gain=None if camera_fx else static.gains[f],
+                noise_std=0.0 if camera_fx else config.sensor_noise, rng=rng,
             )
-            writer.write(img_dir / f"{f:06d}.{ext}", np.ascontiguousarray(fr.image[..., ::-1]),
+            image = fr.image if not camera_fx else apply_camera(
+                fr.image, static.gains[f], lighting, f, config.lens_blur, config.sensor_noise, rng)
+            writer.write(img_dir / f"{f:06d}.{ext}", np.ascontiguousarray(image[..., ::-1]),
                          img_params)
             for i in gt.add_frame(f, fr):
                 if config.masks:

@@ -37,6 +37,11 @@ class SceneConfig:
         texture_size: side of the procedural texture images, pixels.
         light_variation: relative amplitude of the per-frame brightness change (0 = constant).
         subdivisions: quads per side of each wall for baking lighting.
+        photos: photographs on the walls, the floor and the clutter (:mod:`raptor.sim.dressing`):
+            ``"skimage"`` (scikit-image's bundled photos), a folder of images, or None
+            (procedural textures only).
+        distractors: photo-textured boxes, panels and sheets placed near the targets and
+            behind them as seen from the camera (0: none).
     """
 
     clutter: int = 8
@@ -44,6 +49,8 @@ class SceneConfig:
     texture_size: int = 256
     light_variation: float = 0.2
     subdivisions: int = 10
+    photos: str | None = None
+    distractors: int = 0
 
 
 @dataclass(frozen=True)
@@ -85,6 +92,9 @@ class StaticScene:
         gains: (m, 3) per-frame RGB multipliers of the rendered image (lighting variation).
         occluder_frames: frames at which an occluder was placed on the target's line of sight.
         background_rgb: clear colour (0..1).
+        lights: the baked point lights.
+        ambient: the baked ambient irradiance (RGB), for meshes added later
+            (:mod:`raptor.sim.dressing`).
     """
 
     meshes: tuple[SceneMesh, ...]
@@ -92,6 +102,7 @@ class StaticScene:
     occluder_frames: tuple[int, ...] = ()
     background_rgb: tuple[float, float, float] = (0.0, 0.0, 0.0)
     lights: tuple[Light, ...] = field(default=())
+    ambient: tuple[float, float, float] = (0.35, 0.35, 0.35)
 
 
 # --------------------------------------------------------------------------------------------
@@ -452,7 +463,13 @@ def build_scene(scenario: Any, config: SceneConfig = SceneConfig(), seed: int = 
             occluder_frames.append(k)
     gains = _gains(rng, np.asarray(scenario.timestamps, float), config.light_variation)
     bg = (float(ambient[0]) * 0.3, float(ambient[1]) * 0.3, float(ambient[2]) * 0.3)
-    return StaticScene(tuple(meshes), gains, tuple(sorted(occluder_frames)), bg, lights)
+    static = StaticScene(tuple(meshes), gains, tuple(sorted(occluder_frames)), bg, lights,
+                         (float(ambient[0]), float(ambient[1]), float(ambient[2])))
+    if config.photos is not None or config.distractors > 0:
+        from raptor.sim.dressing import dress_scene
+
+        static = dress_scene(static, scenario, config, seed)
+    return static
 
 
 def _room(rng: np.random.Generator, room: np.ndarray, centre: np.ndarray,
