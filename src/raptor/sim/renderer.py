@@ -270,6 +270,13 @@ class FrameRenderer:
         self.antialias = antialias
         inner = self.renderer._renderer
         inner._read_main_framebuffer = self._read_framebuffer
+        inner._sorted_mesh_nodes = self._sorted_mesh_nodes
+        # draw order: pyrender sorts by node distance only and keeps its set's order (object
+        # hashes, which differ from run to run) among ties, such as the static nodes (all at
+        # the origin); where two surfaces meet at equal depth the first drawn wins, so the tie
+        # is broken by the order the nodes were added (byte-identical images across runs)
+        self._node_order = {n: k for k, n in enumerate([*self.static_nodes,
+                                                         *self.target_nodes])}
         # back faces are culled (pyrender always culls in SEG passes): meshes face outward
         self._flat = pr.RenderFlags.FLAT
         self._seg = pr.RenderFlags.SEG
@@ -315,6 +322,18 @@ class FrameRenderer:
             buf = GL.glReadPixels(0, 0, w, h, GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT)
             depth = np.frombuffer(buf, np.float32).reshape(h, w)[::-1]
         return colour, depth
+
+    def _sorted_mesh_nodes(self, scene: Any) -> list[Any]:
+        """pyrender's draw order (opaque before transparent, far to near) with ties broken by
+        the order the nodes were added."""
+        cam = scene.get_pose(scene.main_camera_node)[:3, 3]
+        order = self._node_order
+
+        def key(n: Any) -> tuple[bool, float, int]:
+            d = float(np.linalg.norm(scene.get_pose(n)[:3, 3] - cam))
+            return bool(n.mesh.is_transparent), -d, order.get(n, len(order))
+
+        return sorted(scene.mesh_nodes, key=key)
 
     @staticmethod
     def _window_depth(z: float) -> float:
