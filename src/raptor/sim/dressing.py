@@ -26,6 +26,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 
 from raptor.geometry import matrix_from_quat
@@ -130,8 +131,6 @@ def _poster_wall_mesh(rng: np.random.Generator, photos: PhotoSet, m: SceneMesh, 
     w_px = int(np.clip(round(h_px * length / max(height, 1e-6)), 64, 2048))
     # the procedural texture as the paint between the pictures, about 1 m per repeat
     base_px = max(16, round(h_px / max(height, 1e-6)))
-    import cv2
-
     base = cv2.resize(m.texture, (base_px, base_px), interpolation=cv2.INTER_AREA)  # type: ignore[arg-type]
     tex = poster_wall(rng, photos, base, w_px, h_px, coverage=float(rng.uniform(0.45, 0.75)))
     uv = np.stack([(u - u.min()) / max(length, 1e-9), (z - z.min()) / max(height, 1e-9)], 1)
