@@ -61,6 +61,7 @@ from raptor.frontend.track.flow_config import (
     ScoreConfig,
     SearchConfig,
 )
+from raptor.frontend.track.motion import apply_affine, moved_crop, object_flow, side_change
 from raptor.frontend.track.silhouette import (
     ColourModel,
     Roi,
@@ -161,6 +162,9 @@ class FlowStep:
     M: np.ndarray | None
     n_points: int
     n_inliers: int
+    roi: Roi | None = None
+    cur: np.ndarray | None = None
+    moved: np.ndarray | None = None
 
 
 def _grey(img: np.ndarray) -> np.ndarray:
@@ -230,31 +234,40 @@ def flow_step(prev: np.ndarray, cur: np.ndarray, box: np.ndarray, mask: np.ndarr
     n_in = int(inl.sum())
     if n_in < config.min_points:
         return FlowStep(None, n_pts, n_in)
-    return FlowStep(M, n_pts, n_in)
+    return FlowStep(M, n_pts, n_in, roi, g1, moved_crop(g0, M, roi))
 
 
 # ------------------------------------------------------------------------------ box geometry
 
 
-def limit_side_growth(box: np.ndarray, ref: np.ndarray, limit_px: float) -> np.ndarray:
-    """Angled ``box (5,)`` with each side that lies more than ``limit_px`` outside the
-    corresponding side of ``ref (5,)`` (measured along ``ref``'s axes) moved back to that limit;
-    the other sides and the angle are kept. Returned in the representation nearest ``ref``."""
+def limit_side_growth(box: np.ndarray, ref: np.ndarray, limit_px: float | np.ndarray,
+                      shrink_px: float | np.ndarray = np.inf, max_turn: float = np.inf
+                      ) -> np.ndarray:
+    """Angled ``box (5,)`` with each side that lies more than ``limit_px`` outside (or more than
+    ``shrink_px`` inside) the corresponding side of ``ref (5,)`` (measured along ``ref``'s axes)
+    moved back to that limit, and its angle within ``max_turn`` of ``ref``'s; the other sides
+    are kept. Returned in the representation nearest ``ref``."""
     r = box_residual(np.asarray(box, dtype=np.float64), np.asarray(ref, dtype=np.float64))
+    r[4] = float(np.clip(r[4], -max_turn, max_turn))
     a = float(ref[4])
     c, s = np.cos(a), np.sin(a)
     du = r[0] * c + r[1] * s
     dn = -r[0] * s + r[1] * c
     # outward offsets of the sides at -w/2, +w/2, -h/2, +h/2 of ref
     off = np.array([-du + 0.5 * r[2], du + 0.5 * r[2], -dn + 0.5 * r[3], dn + 0.5 * r[3]])
-    if not np.all(np.isfinite(off)) or float(off.max()) <= limit_px:
+    if not np.all(np.isfinite(off)) or (np.all(off <= limit_px) and np.all(off >= -shrink_px)):
         return np.asarray(ref, dtype=np.float64) + r
-    off = np.minimum(off, limit_px)
+    off = np.clip(off, -shrink_px, limit_px)
     dw, dh = off[0] + off[1], off[2] + off[3]
     du, dn = 0.5 * (off[1] - off[0]), 0.5 * (off[3] - off[2])
     out = np.asarray(ref, dtype=np.float64) + np.array(
         [du * c - dn * s, du * s + dn * c, dw, dh, r[4]])
     return out
+
+
+def _gated(gate: np.ndarray, limit: float) -> np.ndarray:
+    """``gate (k,)`` in [0, 1] x ``limit``, an infinite limit staying infinite (no limit)."""
+    return np.full(gate.shape, np.inf) if not np.isfinite(limit) else gate * limit
 
 
 def apply_similarity(M: np.ndarray, box: np.ndarray, max_scale_step: float = np.inf,
@@ -368,6 +381,7 @@ class Proposal:
     box: np.ndarray
     sil: Silhouette | None
     motion_q: float
+    gate: np.ndarray | None = None
 
 
 class FlowTracker:
@@ -446,14 +460,21 @@ class FlowTracker:
         cfg, model = self.config, self._model
         sil_prev = self._sil
         shift = self._vel if cfg.flow.motion_prior else np.zeros(2)
-        fs = flow_step(self._prev, image, self._box,
-                       None if sil_prev is None else sil_prev.mask,
-                       None if sil_prev is None else sil_prev.roi, cfg.flow, shift)
+        if cfg.flow.features == "box":
+            fs = object_flow(self._prev, image, self._box, cfg.flow, shift)
+        else:
+            fs = flow_step(self._prev, image, self._box,
+                           None if sil_prev is None else sil_prev.mask,
+                           None if sil_prev is None else sil_prev.roi, cfg.flow, shift)
         motion_q = 0.0
+        gate = None
         if fs.M is not None:
-            prop = apply_similarity(fs.M, self._box, cfg.limits.max_scale_step,
-                                    cfg.limits.max_turn_step)
+            prop = apply_affine(fs.M, self._box, cfg.limits.max_scale_step,
+                                cfg.limits.max_turn_step)
             motion_q = min(1.0, fs.n_inliers / max(fs.n_points, 1) / FULL_INLIER_SHARE)
+            if cfg.flow.side_gate:
+                gate = np.clip(side_change(fs, prop, cfg.flow.change_band, cfg.flow.change_dn)
+                               / cfg.flow.change_full, 0.0, 1.0)
         elif prior is not None:
             prop = prior.z_hat.copy()
         else:
@@ -469,7 +490,7 @@ class FlowTracker:
             sil_alt = extract_silhouette(image, alt, model)
             if self._accepts(sil_alt, alt, searching=False):
                 return Proposal(alt, sil_alt, FALLBACK_MOTION_Q)
-        return Proposal(prop, sil, motion_q)
+        return Proposal(prop, sil, motion_q, gate)
 
     def _search(self, image: np.ndarray, prior: TrackPrior | None) -> Proposal:
         """Searching: the largest blob in a window around the last confident box (or the
@@ -515,8 +536,12 @@ class FlowTracker:
         lim, prop = self.config.limits, found.box
         box = found.sil.box
         if not searching and lim.max_side_growth_px + lim.max_side_growth > 0:
-            box = limit_side_growth(box, prop, lim.max_side_growth_px
-                                    + lim.max_side_growth * float(max(prop[2], prop[3])))
+            size = float(max(prop[2], prop[3]))
+            g = np.ones(4) if found.gate is None else found.gate
+            box = limit_side_growth(
+                box, prop, _gated(g, lim.max_side_growth_px + lim.max_side_growth * size),
+                _gated(g, lim.max_side_shrink_px + lim.max_side_shrink * size),
+                float(_gated(g.min(keepdims=True), lim.max_sil_turn)[0]))
         return box
 
     def _score(self, image: np.ndarray, box: np.ndarray, found: Proposal, accepted: bool
