@@ -25,7 +25,10 @@ Each :meth:`FlowTracker.update` runs these steps, each a method of its own:
    foreground) and with the object's slowly updated reference area; while searching, when its
    area is within [:data:`REACQUIRE_MIN_AREA`, :data:`REACQUIRE_MAX_AREA`] x that reference. An
    accepted silhouette box is reported (each side limited to a small growth beyond the
-   propagated box while tracking, :func:`limit_side_growth`); otherwise the propagated box is.
+   propagated box while tracking, :func:`limit_side_growth`; for an object with a surface
+   texture that limit is scaled per side by how much of the side's band changed otherwise than
+   the flow's fit, :mod:`~raptor.frontend.track.side_gate`, so a silhouette cannot grow onto a
+   static neighbour of the object's colours); otherwise the propagated box is.
 4. **Score** (:meth:`FlowTracker._score`): a colour term (the silhouette's fill of the box against
    its reference, an area term, the colour histogram's agreement; a rejected silhouette gives
    a decaying lower term) x a motion term (the flow's inlier ratio) x a factor for a box touching
@@ -61,7 +64,7 @@ from raptor.frontend.track.flow_config import (
     ScoreConfig,
     SearchConfig,
 )
-from raptor.frontend.track.motion import apply_affine, moved_crop, object_flow, side_change
+from raptor.frontend.track.side_gate import moved_crop, side_change
 from raptor.frontend.track.silhouette import (
     ColourModel,
     Roi,
@@ -157,14 +160,15 @@ _KERNEL3 = np.ones((3, 3), np.uint8)
 @dataclass(frozen=True, eq=False)
 class FlowStep:
     """Result of :func:`flow_step`: the similarity ``M (2, 3)`` (full-image px) or None, the
-    number of tracked points and of RANSAC inliers."""
+    number of tracked points and of RANSAC inliers; with a fit also the flow ROI and its grey
+    crops of the previous and the new frame (for the side gate)."""
 
     M: np.ndarray | None
     n_points: int
     n_inliers: int
     roi: Roi | None = None
+    prev: np.ndarray | None = None
     cur: np.ndarray | None = None
-    moved: np.ndarray | None = None
 
 
 def _grey(img: np.ndarray) -> np.ndarray:
@@ -234,40 +238,33 @@ def flow_step(prev: np.ndarray, cur: np.ndarray, box: np.ndarray, mask: np.ndarr
     n_in = int(inl.sum())
     if n_in < config.min_points:
         return FlowStep(None, n_pts, n_in)
-    return FlowStep(M, n_pts, n_in, roi, g1, moved_crop(g0, M, roi))
+    return FlowStep(M, n_pts, n_in, roi, g0, g1)
 
 
 # ------------------------------------------------------------------------------ box geometry
 
 
-def limit_side_growth(box: np.ndarray, ref: np.ndarray, limit_px: float | np.ndarray,
-                      shrink_px: float | np.ndarray = np.inf, max_turn: float = np.inf
+def limit_side_growth(box: np.ndarray, ref: np.ndarray, limit_px: float | np.ndarray
                       ) -> np.ndarray:
-    """Angled ``box (5,)`` with each side that lies more than ``limit_px`` outside (or more than
-    ``shrink_px`` inside) the corresponding side of ``ref (5,)`` (measured along ``ref``'s axes)
-    moved back to that limit, and its angle within ``max_turn`` of ``ref``'s; the other sides
-    are kept. Returned in the representation nearest ``ref``."""
+    """Angled ``box (5,)`` with each side that lies more than ``limit_px`` (a number, or ``(4,)``
+    per side of ``ref`` at ``-w/2, +w/2, -h/2, +h/2``) outside the corresponding side of ``ref
+    (5,)`` (measured along ``ref``'s axes) moved back to that limit; the other sides and the
+    angle are kept. Returned in the representation nearest ``ref``."""
     r = box_residual(np.asarray(box, dtype=np.float64), np.asarray(ref, dtype=np.float64))
-    r[4] = float(np.clip(r[4], -max_turn, max_turn))
     a = float(ref[4])
     c, s = np.cos(a), np.sin(a)
     du = r[0] * c + r[1] * s
     dn = -r[0] * s + r[1] * c
     # outward offsets of the sides at -w/2, +w/2, -h/2, +h/2 of ref
     off = np.array([-du + 0.5 * r[2], du + 0.5 * r[2], -dn + 0.5 * r[3], dn + 0.5 * r[3]])
-    if not np.all(np.isfinite(off)) or (np.all(off <= limit_px) and np.all(off >= -shrink_px)):
+    if not np.all(np.isfinite(off)) or bool(np.all(off <= limit_px)):
         return np.asarray(ref, dtype=np.float64) + r
-    off = np.clip(off, -shrink_px, limit_px)
+    off = np.minimum(off, limit_px)
     dw, dh = off[0] + off[1], off[2] + off[3]
     du, dn = 0.5 * (off[1] - off[0]), 0.5 * (off[3] - off[2])
     out = np.asarray(ref, dtype=np.float64) + np.array(
         [du * c - dn * s, du * s + dn * c, dw, dh, r[4]])
     return out
-
-
-def _gated(gate: np.ndarray, limit: float) -> np.ndarray:
-    """``gate (k,)`` in [0, 1] x ``limit``, an infinite limit staying infinite (no limit)."""
-    return np.full(gate.shape, np.inf) if not np.isfinite(limit) else gate * limit
 
 
 def apply_similarity(M: np.ndarray, box: np.ndarray, max_scale_step: float = np.inf,
@@ -408,7 +405,7 @@ class FlowTracker:
     def init(self, image: np.ndarray, box: np.ndarray) -> None:
         """Start from ``box`` (axis-aligned (4,) xyxy or angled (5,))."""
         b = as_angled_box(box)
-        self._model = ColourModel.from_image(image, b, self.config.silhouette)
+        self._model = ColourModel.from_image(image, b, self.config.silhouette, texture=True)
         sil = extract_silhouette(image, b, self._model)
         if sil is not None and sil.box is not None:
             self._ref_share = max(_fill(sil.area_px, sil.box), MIN_REF_FILL)
@@ -460,21 +457,16 @@ class FlowTracker:
         cfg, model = self.config, self._model
         sil_prev = self._sil
         shift = self._vel if cfg.flow.motion_prior else np.zeros(2)
-        if cfg.flow.features == "box":
-            fs = object_flow(self._prev, image, self._box, cfg.flow, shift)
-        else:
-            fs = flow_step(self._prev, image, self._box,
-                           None if sil_prev is None else sil_prev.mask,
-                           None if sil_prev is None else sil_prev.roi, cfg.flow, shift)
+        fs = flow_step(self._prev, image, self._box,
+                       None if sil_prev is None else sil_prev.mask,
+                       None if sil_prev is None else sil_prev.roi, cfg.flow, shift)
         motion_q = 0.0
         gate = None
         if fs.M is not None:
-            prop = apply_affine(fs.M, self._box, cfg.limits.max_scale_step,
-                                cfg.limits.max_turn_step)
+            prop = apply_similarity(fs.M, self._box, cfg.limits.max_scale_step,
+                                    cfg.limits.max_turn_step)
             motion_q = min(1.0, fs.n_inliers / max(fs.n_points, 1) / FULL_INLIER_SHARE)
-            if cfg.flow.side_gate:
-                gate = np.clip(side_change(fs, prop, cfg.flow.change_band, cfg.flow.change_dn)
-                               / cfg.flow.change_full, 0.0, 1.0)
+            gate = self._side_gate(fs, prop)
         elif prior is not None:
             prop = prior.z_hat.copy()
         else:
@@ -491,6 +483,21 @@ class FlowTracker:
             if self._accepts(sil_alt, alt, searching=False):
                 return Proposal(alt, sil_alt, FALLBACK_MOTION_Q)
         return Proposal(prop, sil, motion_q, gate)
+
+    def _side_gate(self, fs: FlowStep, prop: np.ndarray) -> np.ndarray | None:
+        """Per side of the propagated box ``prop (5,)``, the share in [0, 1] of its growth limit
+        a silhouette side may use (:mod:`~raptor.frontend.track.side_gate`): the changed share
+        of its band over ``flow.change_full``; None (no gate) when ``flow.side_gate`` is off,
+        the object has no surface texture (:attr:`ColourModel.textured`) or the flow gave no
+        crops."""
+        assert self._model is not None
+        cfg = self.config.flow
+        if (not cfg.side_gate or not self._model.textured or fs.M is None or fs.roi is None
+                or fs.prev is None or fs.cur is None):
+            return None
+        share = side_change(fs.roi, fs.cur, moved_crop(fs.prev, fs.M, fs.roi), prop,
+                            cfg.change_band, cfg.change_dn)
+        return np.clip(share / cfg.change_full, 0.0, 1.0)
 
     def _search(self, image: np.ndarray, prior: TrackPrior | None) -> Proposal:
         """Searching: the largest blob in a window around the last confident box (or the
@@ -536,12 +543,9 @@ class FlowTracker:
         lim, prop = self.config.limits, found.box
         box = found.sil.box
         if not searching and lim.max_side_growth_px + lim.max_side_growth > 0:
-            size = float(max(prop[2], prop[3]))
-            g = np.ones(4) if found.gate is None else found.gate
-            box = limit_side_growth(
-                box, prop, _gated(g, lim.max_side_growth_px + lim.max_side_growth * size),
-                _gated(g, lim.max_side_shrink_px + lim.max_side_shrink * size),
-                float(_gated(g.min(keepdims=True), lim.max_sil_turn)[0]))
+            limit = lim.max_side_growth_px + lim.max_side_growth * float(max(prop[2], prop[3]))
+            box = limit_side_growth(box, prop, limit if found.gate is None
+                                    else found.gate * limit)
         return box
 
     def _score(self, image: np.ndarray, box: np.ndarray, found: Proposal, accepted: bool

@@ -47,11 +47,16 @@ class FlowConfig:
             velocity (constant velocity from the last confident frames), for fast image motion,
             and try that position when the flow's silhouette is rejected.
         velocity_gain: smoothing gain of that velocity (1 = last displacement only).
-        features: where the corners are taken: ``"silhouette"`` (the last silhouette's mask)
-            or ``"box"`` (the box shrunk to ``box_share``, :mod:`~raptor.frontend.track.motion`).
-        box_share: side share of the box the corners are taken in (``features="box"``).
-        model: motion model fitted to the corners with ``features="box"``: ``"similarity"``
-            or ``"affine"``.
+        side_gate: a side of the silhouette box may grow beyond the propagated box (within
+            ``limits.max_side_growth``) only in proportion to how much of a band around that
+            side changed otherwise than the object's motion
+            (:mod:`~raptor.frontend.track.side_gate`); only for objects with a surface texture
+            (``SilhouetteConfig.texture_min``).
+        change_band: the band reaches this share of the box's larger side inside and outside
+            each side.
+        change_dn: a pixel changed where the new frame and the previous one moved by the fit
+            differ by more than this (grey DN).
+        change_full: a changed share of at least this gives the full growth limit.
     """
 
     max_features: int = 40
@@ -64,10 +69,7 @@ class FlowConfig:
     min_points: int = 4
     motion_prior: bool = True
     velocity_gain: float = 0.6
-    features: str = "silhouette"
-    box_share: float = 0.85
-    model: str = "similarity"
-    side_gate: bool = False
+    side_gate: bool = True
     change_band: float = 0.08
     change_dn: float = 12.0
     change_full: float = 0.1
@@ -82,9 +84,9 @@ class FlowConfig:
         _require(self.ransac_px > 0, "ransac_px must be > 0")
         _require(self.min_points >= 2, "min_points must be >= 2")
         _require(0.0 <= self.velocity_gain <= 1.0, "velocity_gain must be in [0, 1]")
-        _require(self.features in ("silhouette", "box"), "features must be silhouette or box")
-        _require(0.0 < self.box_share <= 1.0, "box_share must be in (0, 1]")
-        _require(self.model in ("similarity", "affine"), "model must be similarity or affine")
+        _require(self.change_band > 0, "change_band must be > 0")
+        _require(self.change_dn >= 0, "change_dn must be >= 0")
+        _require(self.change_full > 0, "change_full must be > 0")
 
 
 @dataclass(frozen=True)
@@ -109,13 +111,9 @@ class LimitsConfig:
     max_turn_step: float = 0.15
     max_side_growth: float = 0.04
     max_side_growth_px: float = 1.5
-    max_side_shrink: float = float("inf")
-    max_side_shrink_px: float = float("inf")
-    max_sil_turn: float = float("inf")
 
     def __post_init__(self) -> None:
-        for name in ("max_scale_step", "max_turn_step", "max_side_growth", "max_side_growth_px",
-                     "max_side_shrink", "max_side_shrink_px", "max_sil_turn"):
+        for name in ("max_scale_step", "max_turn_step", "max_side_growth", "max_side_growth_px"):
             _require(getattr(self, name) >= 0, f"{name} must be >= 0")
 
 

@@ -22,6 +22,11 @@ Method (all on a small region of interest, downscaled so its longer side is at m
    region, would include it and the box would run away into it by the search margin each
    frame). The object's blended outline lies within the blur width (1-2 px) of its confident
    colours, so it is kept.
+   For an object with a surface texture (a first box at least ``texture_min_side`` px with a
+   median local gradient of at least ``texture_min``, :attr:`ColourModel.textured`; the real
+   cubes, not the rendered objects) a pixel is foreground only where its local texture is at
+   least ``texture`` x the object's (``texture_grey`` x, and texture alone, for a grey video):
+   a smooth hand or mug of the object's colours is left out.
 3. The silhouette is the union of the components whose centroid lies inside the expected box and
    whose area is at least ``min_component`` of it (a quadrotor's propellers and body are separate
    blobs).
@@ -69,6 +74,7 @@ __all__ = [
     "half_coverage_outline",
     "make_roi",
     "ring_foreground_share",
+    "texture_map",
 ]
 
 
@@ -104,6 +110,17 @@ class SilhouetteConfig:
             probability is below this is kept only within ``core_reach_px`` (through foreground
             pixels) of one at or above it. ``<= threshold`` turns the hysteresis off.
         core_reach_px: that reach in full-image px (at least one ROI px).
+        texture, texture_grey: texture gate for an object with a surface texture
+            (:attr:`ColourModel.textured`): a pixel is foreground only where its local texture
+            (:func:`texture_map`) is at least this share of the object's texture reference
+            (the median over the central :data:`TEXTURE_CORE` of the first box), ``texture``
+            together with the colour test, ``texture_grey`` alone for a grey first box (no
+            colour to tell object from background). 0 turns it off.
+        texture_win: window (ROI px) of the local texture mean.
+        texture_min, texture_min_side: the gate is used only when the texture reference is
+            at least ``texture_min`` and the first box's shorter side at least
+            ``texture_min_side`` px (a small object's texture is its outline; the rendered
+            objects' references are 14-44, or the objects are smaller; the real cubes' 85-90).
     """
 
     bins_log2: int = 4
@@ -122,8 +139,17 @@ class SilhouetteConfig:
     edge_min_contrast: float = 12.0
     core_threshold: float = 0.9
     core_reach_px: float = 2.0
+    texture: float = 0.5
+    texture_grey: float = 1.0
+    texture_win: int = 5
+    texture_min: float = 60.0
+    texture_min_side: float = 40.0
 
     def __post_init__(self) -> None:
+        if self.texture < 0 or self.texture_grey < 0 or self.texture_min < 0:
+            raise ValueError("texture, texture_grey and texture_min must be >= 0")
+        if self.texture_win < 1:
+            raise ValueError("texture_win must be >= 1")
         if not 2 <= self.bins_log2 <= 6:
             raise ValueError("bins_log2 must be in 2..6")
         if self.max_side < 16:
@@ -238,6 +264,11 @@ def _grow(box: np.ndarray, share: float, pad_px: float) -> np.ndarray:
     return np.array([box[0], box[1], box[2] + 2 * g, box[3] + 2 * g, box[4]])
 
 
+#: The texture reference is the median local texture in the first box's central part of this
+#: side share (the object's surface, not its outline).
+TEXTURE_CORE = 0.6
+
+
 class ColourModel:
     """Foreground / background colour histograms (mutable; one per tracked object).
 
@@ -251,11 +282,16 @@ class ColourModel:
         self.fg = fg
         self.bg = bg
         self._lut = self._make_lut()
+        self.texture_ref = 0.0    # median local gradient inside the first box (texture gate)
+        self.grey = False         # the first box's pixels are grey: texture alone decides
 
     @classmethod
     def from_image(cls, image: np.ndarray, box: np.ndarray,
-                   config: SilhouetteConfig = SilhouetteConfig()) -> ColourModel:
-        """Foreground = pixels inside angled ``box (5,)``, background = a ring around it."""
+                   config: SilhouetteConfig = SilhouetteConfig(),
+                   texture: bool = False) -> ColourModel:
+        """Foreground = pixels inside angled ``box (5,)``, background = a ring around it. With
+        ``texture`` (the ``flow`` tracker) the texture gate's reference is measured too (the
+        gate is then used when the object has a surface texture, :attr:`textured`)."""
         roi = make_roi(box, config.ring, config.search_pad_px, image.shape, 4 * config.max_side)
         nbins = 2 ** ((3 if image.ndim == 3 else 1) * config.bins_log2)
         if roi is None:
@@ -272,7 +308,47 @@ class ColourModel:
             sub = np.maximum(fg - config.init_bg_subtract * fg.sum() * bg / bg.sum(), 0.0)
             if sub.sum() > 0.05 * fg.sum():
                 fg = sub
-        return cls(fg / max(fg.sum(), 1.0), bg / max(bg.sum(), 1.0), config)
+        model = cls(fg / max(fg.sum(), 1.0), bg / max(bg.sum(), 1.0), config)
+        large = min(box[2], box[3]) >= config.texture_min_side
+        if texture and large and max(config.texture, config.texture_grey) > 0:
+            sroi = make_roi(box, config.ring, config.search_pad_px, image.shape, config.max_side)
+            if sroi is not None:
+                scrop = crop_roi(image, sroi)
+                b = _scale_box(box, sroi)
+                m = _box_mask(b, sroi.size).astype(bool)
+                core = _box_mask(np.array([b[0], b[1], TEXTURE_CORE * b[2], TEXTURE_CORE * b[3],
+                                           b[4]]), sroi.size).astype(bool)
+                if core.any():
+                    model.texture_ref = float(np.median(
+                        texture_map(scrop, config.texture_win)[core]))
+                px = scrop[m]
+                model.grey = scrop.ndim == 2 or bool(
+                    np.max(np.abs(px.astype(np.int16) - px[:, :1].astype(np.int16))) <= 2)
+        return model
+
+    @property
+    def textured(self) -> bool:
+        """Whether the object has a surface texture the silhouette step uses: the first box's
+        texture reference is at least ``config.texture_min`` (it is 0 for a first box whose
+        shorter side is below ``config.texture_min_side``) and the texture share is > 0."""
+        cfg = self.config
+        share = cfg.texture_grey if self.grey else cfg.texture
+        return share > 0 and self.texture_ref >= max(cfg.texture_min, 1e-6)
+
+    def pixel_probability(self, crop: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """Foreground probability ``(h, w) float32`` of the ROI ``crop``'s pixels (colour
+        bins ``idx``): the colour model's, zero where the local texture (:func:`texture_map`)
+        is below ``config.texture`` x the first box's median (a smooth hand or mug beside a
+        textured object), the texture test alone for a grey object."""
+        prob = self.probability(idx)
+        if not self.textured:
+            return prob
+        cfg = self.config
+        share = cfg.texture_grey if self.grey else cfg.texture
+        textured = texture_map(crop, cfg.texture_win) >= share * self.texture_ref
+        if self.grey:
+            return textured.astype(np.float32)
+        return np.where(textured, prob, np.float32(0.0)).astype(np.float32)
 
     def _make_lut(self) -> np.ndarray:
         eps = 1e-6
@@ -340,7 +416,8 @@ def ring_foreground_share(image: np.ndarray, box: np.ndarray, model: ColourModel
     roi = make_roi(box, outer, cfg.search_pad_px, image.shape, 2 * cfg.max_side)
     if roi is None:
         return 1.0
-    prob = model.probability(colour_index(crop_roi(image, roi), cfg.bins_log2))
+    crop = crop_roi(image, roi)
+    prob = model.pixel_probability(crop, colour_index(crop, cfg.bins_log2))
     b = _scale_box(box, roi)
     pad = cfg.search_pad_px * roi.scale
     ring = (_box_mask(_grow(b, outer, pad), roi.size).astype(bool)
@@ -352,6 +429,16 @@ def ring_foreground_share(image: np.ndarray, box: np.ndarray, model: ColourModel
 
 _KERNEL3 = np.ones((3, 3), np.uint8)
 _KERNEL5 = np.ones((5, 5), np.uint8)
+
+
+def texture_map(crop: np.ndarray, win: int) -> np.ndarray:
+    """Local texture ``(h, w) float32``: the mean over ``win x win`` pixels of the grey
+    gradient magnitude (Sobel) of ``crop`` (BGR or grey)."""
+    g = crop if crop.ndim == 2 else cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY)
+    g = g.astype(np.float32)
+    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0)
+    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1)
+    return cv2.blur(cv2.magnitude(gx, gy), (win, win))
 
 
 def coverage_alpha(crop: np.ndarray, mask: np.ndarray, sigma: float = 2.0,
@@ -578,7 +665,7 @@ def extract_silhouette(image: np.ndarray, box: np.ndarray, model: ColourModel,
         return None
     crop = crop_roi(image, roi)
     idx = colour_index(crop, cfg.bins_log2)
-    prob = model.probability(idx)
+    prob = model.pixel_probability(crop, idx)
     b = _scale_box(box, roi)
     size = roi.size
     inner = _box_mask(b, size)
