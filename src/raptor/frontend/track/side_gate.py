@@ -48,17 +48,24 @@ def side_change(roi: Roi, cur: np.ndarray, moved: np.ndarray, box: np.ndarray, b
     (:func:`moved_crop`); the band reaches ``band`` x the box's larger side inside and outside
     the side, along the side's length.
     """
-    diff = cv2.absdiff(cur, moved) > min_dn
-    h, w = diff.shape
-    ys, xs = np.mgrid[0:h, 0:w]
+    h, w = cur.shape
     c = roi.to_roi(box[:2])
-    a = float(box[4])
-    ca, sa = np.cos(a), np.sin(a)
-    du = (xs - c[0]) * ca + (ys - c[1]) * sa
-    dn = -(xs - c[0]) * sa + (ys - c[1]) * ca
     hw, hh = 0.5 * box[2] * roi.scale, 0.5 * box[3] * roi.scale
     b = max(band * max(box[2], box[3]) * roi.scale, 1.0)
     out = np.ones(4)
+    # only the window around the box and its bands
+    reach = float(np.hypot(hw + b, hh + b))
+    x0, x1 = max(0, int(c[0] - reach)), min(w, int(np.ceil(c[0] + reach)) + 1)
+    y0, y1 = max(0, int(c[1] - reach)), min(h, int(np.ceil(c[1] + reach)) + 1)
+    if x1 <= x0 or y1 <= y0:
+        return out
+    diff = cv2.absdiff(cur[y0:y1, x0:x1], moved[y0:y1, x0:x1]) > min_dn
+    xs = np.arange(x0, x1, dtype=np.float32)[None, :] - np.float32(c[0])
+    ys = np.arange(y0, y1, dtype=np.float32)[:, None] - np.float32(c[1])
+    a = float(box[4])
+    ca, sa = np.float32(np.cos(a)), np.float32(np.sin(a))
+    du = xs * ca + ys * sa
+    dn = ys * ca - xs * sa
     for i, (d, half, along, span) in enumerate(((-du, hw, dn, hh), (du, hw, dn, hh),
                                                 (-dn, hh, du, hw), (dn, hh, du, hw))):
         sel = (np.abs(d - half) <= b) & (np.abs(along) <= span)

@@ -139,7 +139,7 @@ class SilhouetteConfig:
     edge_min_contrast: float = 12.0
     core_threshold: float = 0.9
     core_reach_px: float = 2.0
-    texture: float = 0.5
+    texture: float = 0.0
     texture_grey: float = 1.0
     texture_win: int = 5
     texture_min: float = 60.0
@@ -310,7 +310,7 @@ class ColourModel:
                 fg = sub
         model = cls(fg / max(fg.sum(), 1.0), bg / max(bg.sum(), 1.0), config)
         large = min(box[2], box[3]) >= config.texture_min_side
-        if texture and large and max(config.texture, config.texture_grey) > 0:
+        if texture and large:
             sroi = make_roi(box, config.ring, config.search_pad_px, image.shape, config.max_side)
             if sroi is not None:
                 scrop = crop_roi(image, sroi)
@@ -330,10 +330,9 @@ class ColourModel:
     def textured(self) -> bool:
         """Whether the object has a surface texture the silhouette step uses: the first box's
         texture reference is at least ``config.texture_min`` (it is 0 for a first box whose
-        shorter side is below ``config.texture_min_side``) and the texture share is > 0."""
-        cfg = self.config
-        share = cfg.texture_grey if self.grey else cfg.texture
-        return share > 0 and self.texture_ref >= max(cfg.texture_min, 1e-6)
+        shorter side is below ``config.texture_min_side``). The side gate is then used, and
+        the texture gate where its share (``texture`` / ``texture_grey``) is > 0."""
+        return self.texture_ref >= max(self.config.texture_min, 1e-6)
 
     def pixel_probability(self, crop: np.ndarray, idx: np.ndarray) -> np.ndarray:
         """Foreground probability ``(h, w) float32`` of the ROI ``crop``'s pixels (colour
@@ -341,10 +340,10 @@ class ColourModel:
         is below ``config.texture`` x the first box's median (a smooth hand or mug beside a
         textured object), the texture test alone for a grey object."""
         prob = self.probability(idx)
-        if not self.textured:
-            return prob
         cfg = self.config
         share = cfg.texture_grey if self.grey else cfg.texture
+        if not self.textured or share <= 0:
+            return prob
         textured = texture_map(crop, cfg.texture_win) >= share * self.texture_ref
         if self.grey:
             return textured.astype(np.float32)
