@@ -24,9 +24,10 @@ Method (all on a small region of interest, downscaled so its longer side is at m
    colours, so it is kept.
    For an object with a surface texture (a first box at least ``texture_min_side`` px with a
    median local gradient of at least ``texture_min``, :attr:`ColourModel.textured`; the real
-   cubes, not the rendered objects) a pixel is foreground only where its local texture is at
-   least ``texture`` x the object's (``texture_grey`` x, and texture alone, for a grey video):
-   a smooth hand or mug of the object's colours is left out.
+   cubes, not the rendered objects) a pixel can be foreground only where its local texture is
+   at least ``texture`` x the object's (default 0: off for colour objects) or, for a grey
+   first box, ``texture_grey`` x (default 1.0; texture alone, no colour test): a smooth hand,
+   mug or table beside the object is left out.
 3. The silhouette is the union of the components whose centroid lies inside the expected box and
    whose area is at least ``min_component`` of it (a quadrotor's propellers and body are separate
    blobs).
