@@ -47,6 +47,16 @@ class FlowConfig:
             velocity (constant velocity from the last confident frames), for fast image motion,
             and try that position when the flow's silhouette is rejected.
         velocity_gain: smoothing gain of that velocity (1 = last displacement only).
+        side_gate: a side of the silhouette box may grow beyond the propagated box (within
+            ``limits.max_side_growth``) only in proportion to how much of a band around that
+            side changed otherwise than the object's motion
+            (:mod:`~raptor.frontend.track.side_gate`); only for objects with a surface texture
+            (``SilhouetteConfig.texture_min``).
+        change_band: the band reaches this share of the box's larger side inside and outside
+            each side.
+        change_dn: a pixel changed where the new frame and the previous one moved by the fit
+            differ by more than this (grey DN).
+        change_full: a changed share of at least this gives the full growth limit.
     """
 
     max_features: int = 40
@@ -59,6 +69,10 @@ class FlowConfig:
     min_points: int = 4
     motion_prior: bool = True
     velocity_gain: float = 0.6
+    side_gate: bool = True
+    change_band: float = 0.08
+    change_dn: float = 12.0
+    change_full: float = 0.1
 
     def __post_init__(self) -> None:
         _require(self.max_features >= 1, "max_features must be >= 1")
@@ -70,6 +84,9 @@ class FlowConfig:
         _require(self.ransac_px > 0, "ransac_px must be > 0")
         _require(self.min_points >= 2, "min_points must be >= 2")
         _require(0.0 <= self.velocity_gain <= 1.0, "velocity_gain must be in [0, 1]")
+        _require(self.change_band > 0, "change_band must be > 0")
+        _require(self.change_dn >= 0, "change_dn must be >= 0")
+        _require(self.change_full > 0, "change_full must be > 0")
 
 
 @dataclass(frozen=True)
