@@ -5,7 +5,7 @@ costs.
 
     .venv/bin/python benchmarks/bench_loop.py [--seeds 10] [--frames 300] [--cache DIR]
         [--detectors default,oracle] [--skip-protocol] [--skip-speed] [--skip-accuracy]
-        [--first-seed 1000] [--scenarios drone,tabletop]
+        [--first-seed 1000] [--scenarios drone,tabletop] [--no-ego]
 
 Seeds 1000.. are not used in any tuning (tune on ``--first-seed 0``). Sequences are rendered
 once into ``--cache`` as JPEG images (``RenderConfig(image_format="jpg")``, as
@@ -65,9 +65,15 @@ def _detector(root: Path, kind: str) -> tuple[Any, str]:
     return oracle_detector(root), "ORACLE"
 
 
+#: Run with the sequences' camera poses (``--no-ego``: without them, the default setting).
+EGO = {"on": True}
+
+
 def _config(root: Path, scenario: str, **kw: Any) -> Any:
     from raptor.pipeline.loop import LoopConfig
 
+    if not EGO["on"]:  # the camera's motion is unknown: the defaults
+        return LoopConfig(**kw)
     backend = dataclasses.replace(LoopConfig().backend, ego_poses=root / "camera_poses.txt")
     if scenario == "tabletop":
         backend = dataclasses.replace(backend, dynamics="static")
@@ -111,6 +117,7 @@ def _run(root: Path, scenario: str, kind: str) -> dict[str, Any]:
 def _protocol(root: Path) -> Any:
     """Protocol mode (init.csv, no detection): the per-frame errors (an ``Errors`` table)."""
     from raptor.eval import EvalConfig, evaluate
+    from raptor.io import read_gt_boxes
     from raptor.pipeline.loop import ImageLoop
     from raptor.pipeline.sources import SequenceSource
 
@@ -119,6 +126,17 @@ def _protocol(root: Path) -> Any:
     loop = ImageLoop(seq.camera, seq.classes, _config(root, "tabletop", protocol=True), None,
                      init=seq.init)
     res = loop.run(src)
+    g = read_gt_boxes(root / "gt_boxes.csv")
+    full = {(int(f), int(o)) for f, o, v in zip(g.frame, g.object_id, g.visible, strict=True)
+            if v >= 0.99}
+    est = {(int(f), int(o)) for f, o, h in zip(res.poses.frame, res.poses.object_id,
+                                              res.poses.has_pose, strict=True) if h}
+    trk = {(int(f), int(o)) for f, o, st in zip(res.poses.frame, res.poses.object_id,
+                                               res.poses.status, strict=True) if st == "tracking"}
+    if full:
+        print(f"<!-- protocol {root.name}: fully visible object-frames {len(full)}, with an "
+              f"estimate {len(full & est) / len(full):.3f}, tracking "
+              f"{len(full & trk) / len(full):.3f} -->", flush=True)
     cfg = EvalConfig(protocol="nocs", symmetric_classes=NOCS_SYMMETRY)
     return evaluate(seq, res.poses, cfg).errors
 
@@ -223,7 +241,10 @@ def main() -> None:
     ap.add_argument("--skip-protocol", action="store_true")
     ap.add_argument("--skip-speed", action="store_true")
     ap.add_argument("--skip-accuracy", action="store_true")
+    ap.add_argument("--no-ego", action="store_true",
+                    help="without the camera poses (the default setting of raptor track)")
     a = ap.parse_args()
+    EGO["on"] = not a.no_ego
     kinds = [k for k in a.detectors.split(",") if k]
     seeds = range(a.first_seed, a.first_seed + a.seeds)
     for kind in [] if a.skip_accuracy else kinds:
