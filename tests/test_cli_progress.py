@@ -135,3 +135,18 @@ def test_boxes_mode_overlay_video_is_h264_and_named(
     with av.open(str(video)) as c:
         assert c.streams.video[0].codec_context.name == "h264"
         assert sum(1 for _ in c.decode(video=0)) == 6
+
+
+def test_a_closed_stdout_pipe_ends_the_command_quietly(tmp_path: Path) -> None:
+    # `raptor ... | head`: the reader goes away; the command exits 141 with no traceback
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "raptor", "simulate", "--scenario", "tabletop", "--frames",
+           "5", "--out", str(tmp_path / "s")]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # nobody reads: the first print raises BrokenPipeError
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141, err
+    assert "Traceback" not in err and "BrokenPipeError" not in err
