@@ -45,7 +45,6 @@ __all__ = [
     "SIDES",
     "SupportPrediction",
     "cut_sides",
-    "mahalanobis2",
     "side_directions",
     "side_supports",
     "sigma_supports",
@@ -185,11 +184,3 @@ def support_moments(
     return SupportPrediction(s_hat=s_hat, S=0.5 * (S + S.T), P_xs=P_xs)
 
 
-def mahalanobis2(r: FloatArray, S: FloatArray) -> float:
-    """``r^T S^-1 r`` (``inf`` when ``S`` is not positive definite)."""
-    try:
-        L = np.linalg.cholesky(S)
-    except np.linalg.LinAlgError:
-        return math.inf
-    y = np.linalg.solve(L, r)
-    return float(y @ y)

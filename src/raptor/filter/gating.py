@@ -136,3 +136,14 @@ def edge_z_scores(
         ]
     )
     return dist / sd
+
+
+def mahalanobis2(r: np.ndarray, S: np.ndarray) -> float:
+    """``r^T S^-1 r`` (``inf`` when ``S`` is not positive definite), the squared Mahalanobis
+    distance of the numpy steps (the compiled gate has its own, ``kernels.core``)."""
+    try:
+        L = np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        return math.inf
+    y = np.linalg.solve(L, r)
+    return float(y @ y)

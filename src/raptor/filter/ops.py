@@ -41,7 +41,7 @@ from . import manifold
 from .codes import DynamicsKernel, GateCode, StepCode
 from .dynamics import DynamicsModel
 from .edge import SupportPrediction, sigma_supports
-from .gating import edge_z_scores
+from .gating import edge_z_scores, mahalanobis2
 from .measurement import MeasurementPrediction, unscented_measurement
 
 __all__ = [
@@ -183,15 +183,6 @@ def _cholesky_or_repair(P: FloatArray) -> tuple[FloatArray, FloatArray | None]:
         return np.linalg.cholesky(P_fixed), P_fixed
 
 
-def _mahalanobis2(r: FloatArray, S: FloatArray) -> float:
-    try:
-        L = np.linalg.cholesky(S)
-    except np.linalg.LinAlgError:
-        return math.inf
-    y = np.linalg.solve(L, r)
-    return float(y @ y)
-
-
 def _kalman_update(
     x: FloatArray, P: FloatArray, r: FloatArray, S: FloatArray, Pxz: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
@@ -294,7 +285,7 @@ class NumpyOps:
             return GateCode.DIVERGED, math.inf, np.full(5, np.nan), np.full(4, np.nan)
         edge = edge_z_scores(z_hat, S, m.camera.width, m.camera.height, edge_margin_px)
         r = box_residual(z, z_hat)
-        d2 = _mahalanobis2(r, S)
+        d2 = mahalanobis2(r, S)
         if not (math.isfinite(float(z.sum())) and z[2] > 0.0 and z[3] > 0.0):
             return GateCode.INVALID, d2, r, edge
         if not d2 <= threshold:

@@ -38,7 +38,7 @@ from . import edge, manifold
 from .codes import GateCode, StepCode
 from .config import UKFConfig
 from .dynamics import DynamicsModel, get_dynamics
-from .gating import GateResult, GateStatus, chi2_threshold
+from .gating import GateResult, GateStatus, chi2_threshold, mahalanobis2
 from .init import box_init_covariance, init_pose_from_box, pose_init_covariance
 from .measurement import MeasurementPrediction, measurement_noise
 from .ops import FilterModel, is_spd, numba_available, select_ops
@@ -535,7 +535,7 @@ class PoseUKF:
         dirs = np.ascontiguousarray(dirs[keep])
         s_meas = edge.side_supports(z)[keep]
         pred = edge.support_moments(E[:, keep], L, m.gamma, m.wm, m.wc, R_s)
-        d2 = edge.mahalanobis2(s_meas - pred.s_hat, pred.S)
+        d2 = mahalanobis2(s_meas - pred.s_hat, pred.S)
         thr = chi2_threshold(gc.probability, k)
         if not (d2 <= thr or (force and math.isfinite(d2))):
             return dataclasses.replace(g, status=GateStatus.REJECTED_OUTLIER, updated=False,
