@@ -31,8 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from raptor.eval import EvalConfig, evaluate
-from raptor.geometry import matrix_from_quat, quat_conjugate, quat_multiply, quat_to_rotvec
+from raptor.eval import EvalConfig, evaluate, rotation_errors_deg
 from raptor.io import BoxTable, Sequence, load_sequence
 from raptor.pipeline import BackendConfig, track_boxes
 from raptor.sim import TABLETOP_CLASSES, BoxNoise, SimConfig, write_simulated_sequence
@@ -68,17 +67,9 @@ def median_errors(seq: Sequence, scenario: str, boxes: BoxTable | None = None,
 def hold_first_rotation(seq: Sequence) -> float:
     """Median rotation error of holding init.csv's rotation (camera frame) in every frame."""
     assert seq.gt is not None and seq.init is not None
-    q0 = seq.init.quat_xyzw[0]
+    q0 = np.broadcast_to(seq.init.quat_xyzw[0], seq.gt.quat_xyzw.shape)
     axis = seq.classes[str(seq.gt.class_name[0])].symmetry_axis
-    errs = []
-    for q in seq.gt.quat_xyzw:
-        if axis is not None:
-            c = float(np.clip((matrix_from_quat(q) @ axis) @ (matrix_from_quat(q0) @ axis), -1, 1))
-            errs.append(np.degrees(np.arccos(c)))
-        else:
-            dq = quat_multiply(q, quat_conjugate(q0))
-            errs.append(np.degrees(np.linalg.norm(quat_to_rotvec(dq))))
-    return float(np.median(errs))
+    return float(np.median(rotation_errors_deg(seq.gt.quat_xyzw, q0, axis)))
 
 
 def run_medians(tmp: Path, seeds: range) -> None:

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from raptor.eval_boxes import rotated_iou
-from raptor.frontend.track import make_tracker
+from raptor.frontend.track import as_angled_box, make_tracker
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL = ROOT.parent / "shared" / "real"
@@ -71,7 +71,7 @@ def run_tracker(name: str, frames: list[np.ndarray], first: np.ndarray
     """Boxes (m, 5) and scores (m,) for every frame (frame 0: the first box), updates/s."""
     tracker = make_tracker(name)
     tracker.init(frames[0], first)
-    boxes = [np.asarray(tracker_box(first), dtype=np.float64)]
+    boxes = [np.asarray(as_angled_box(first), dtype=np.float64)]
     scores = [1.0]
     t0 = time.perf_counter()
     for image in frames[1:]:
@@ -80,14 +80,6 @@ def run_tracker(name: str, frames: list[np.ndarray], first: np.ndarray
         scores.append(float(res.score))
     rate = (len(frames) - 1) / max(time.perf_counter() - t0, 1e-9)
     return np.stack(boxes), np.asarray(scores), rate
-
-
-def tracker_box(box: np.ndarray) -> np.ndarray:
-    """An angled box (5,) for an x0, y0, x1, y1 box or an angled one."""
-    if box.shape[0] == 5:
-        return box
-    x0, y0, x1, y1 = box
-    return np.array([(x0 + x1) / 2, (y0 + y1) / 2, x1 - x0 + 1, y1 - y0 + 1, 0.0])
 
 
 def evaluate_video(name: str, tracker: str, limit: int | None) -> str:
@@ -104,8 +96,8 @@ def evaluate_video(name: str, tracker: str, limit: int | None) -> str:
         if not occluded:
             clean.append(iou)
     back, _, _ = run_tracker(tracker, frames[::-1], boxes[-1])
-    fb_iou = float(rotated_iou(back[-1][None], tracker_box(first)[None])[0])
-    fb_px = float(np.hypot(*(back[-1][:2] - tracker_box(first)[:2])))
+    fb_iou = float(rotated_iou(back[-1][None], as_angled_box(first)[None])[0])
+    fb_px = float(np.hypot(*(back[-1][:2] - as_angled_box(first)[:2])))
     iou_a, clean_a = np.asarray(ious), np.asarray(clean)
     return (f"| {name} | {tracker} | {len(frames)} | {len(ious)} | {np.median(iou_a):.2f} | "
             f"{np.median(clean_a):.2f} | {clean_a.min():.2f} | {int(np.sum(iou_a <= 0.3))} | "
